@@ -1,0 +1,47 @@
+# traction — the two commands of the README:
+#   make demo   set everything up (venv, Rust extension, dependencies) and run the main job
+#   make test   run the whole test suite (Rust + Python + linters)
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+OUT ?= out
+STAMP := $(VENV)/.traction-built
+RUST_SRC := $(shell find crates -name '*.rs' -o -name 'Cargo.toml') Cargo.toml pyproject.toml
+
+.PHONY: setup demo test test-rust test-python lint bench clean
+
+setup: $(STAMP)
+
+$(STAMP): $(RUST_SRC)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q "maturin>=1.16,<2"
+	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
+	  $(VENV)/bin/maturin develop --release -q -E dev,logs
+	@touch $(STAMP)
+
+demo: setup
+	$(PY) -m traction demo --out $(OUT)/demo
+
+test: setup lint test-rust test-python
+
+lint:
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	cargo clippy -p traction-core --features f32 --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff format --check python tests
+
+test-rust:
+	cargo test --workspace
+	cargo test -p traction-core --features f32
+
+test-python: setup
+	$(PY) -m pytest -q tests/python
+
+bench: setup
+	$(PY) -m traction.bench --out docs/benchmarks.md
+
+clean:
+	rm -rf $(VENV) target $(OUT)

@@ -1,0 +1,481 @@
+//! Wheel-speed filters.
+//!
+//! * [`ModifiedKalman`]: the thesis's *modified Kalman filter* (Sec. 3.4.2): a
+//!   steady-state scalar Kalman filter on the motor model (eq. 15–18) whose
+//!   prediction is corrected by a disturbance-torque observer (eq. 19–22).
+//! * [`AugmentedKalman`]: the principled version (DESIGN.md 3.3): state [ω, d],
+//!   d a random walk, steady-state gain from the discrete Riccati equation.
+//!
+//! Both take the measured wheel speed (e.g. the encoder finite difference) and the
+//! input applied over the interval that ends at this sample (zero-order hold: the
+//! command computed at the *previous* step), and return ω̂, ω̇̂ and the disturbance.
+//!
+//! # Bad input
+//! A NaN/inf speed is a missing measurement: predict only, flag
+//! [`MISSING_MEASUREMENT`](crate::flags::MISSING_MEASUREMENT). A NaN/inf input: the
+//! last valid input is used, flag [`MISSING_INPUT`](crate::flags::MISSING_INPUT).
+//! `dt <= 0`/non-finite: state held, [`BAD_DT`](crate::flags::BAD_DT). If the state
+//! ever became non-finite it is reset to the last measurement (or 0),
+//! [`STATE_RESET`](crate::flags::STATE_RESET).
+use super::dare::{dare_2x2, dare_scalar, gain_2x2, Mat2};
+use super::WheelModel;
+use crate::error::{check_range, ConfigError};
+use crate::flags::{dt_ok, BAD_DT, MISSING_INPUT, MISSING_MEASUREMENT, STATE_RESET};
+use crate::math::{fabs, lowpass_coeff};
+use crate::Real;
+
+/// Measurement noise of a wheel-speed measurement that is a finite difference of
+/// angles: var = 2·σ_θ²/dt² + σ_ω² [(rad/s)²].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedNoise {
+    /// σ_θ, standard deviation of one angle reading [rad], [0, 1]. For an encoder
+    /// of N counts/rev, quantisation gives (2π/N)/√12 (see [`SpeedNoise::encoder`]).
+    pub angle_std: Real,
+    /// σ_ω, extra white noise on the speed itself [rad/s], [0, 100] (a tachometer or a
+    /// velocity reported by a motor driver).
+    pub speed_std: Real,
+}
+
+impl SpeedNoise {
+    /// Quantisation noise of an encoder with `counts_per_rev` counts per wheel revolution.
+    pub fn encoder(counts_per_rev: Real) -> Self {
+        Self {
+            angle_std: 2.0 * crate::math::PI / counts_per_rev / crate::math::sqrt(12.0),
+            speed_std: 0.0,
+        }
+    }
+
+    /// Variance of the speed measurement at step `dt` [(rad/s)²].
+    #[inline]
+    pub fn variance(&self, dt: Real) -> Real {
+        2.0 * self.angle_std * self.angle_std / (dt * dt) + self.speed_std * self.speed_std
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        check_range("filter.angle_noise", self.angle_std, 0.0, 1.0)?;
+        check_range("filter.speed_noise", self.speed_std, 0.0, 100.0)?;
+        if self.angle_std == 0.0 && self.speed_std == 0.0 {
+            return Err(ConfigError::Inconsistent {
+                fields: "filter.angle_noise, filter.speed_noise",
+                reason: "at least one measurement noise must be > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Inputs of one filter step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedMeasurement {
+    /// Measured wheel speed [rad/s]; NaN = missing.
+    pub omega: Real,
+    /// Input applied over the last interval [V, A or N·m, as the model's `input_gain`].
+    pub input: Real,
+}
+
+/// Output of one filter step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SpeedEstimate {
+    /// ω̂ [rad/s].
+    pub omega: Real,
+    /// ω̇̂ = a ω̂ + b u + d̂ [rad/s²] (model derivative; no numeric differentiation).
+    pub omega_dot: Real,
+    /// d̂ [rad/s²]; the disturbance torque is Ĵ·d̂ [N·m].
+    pub disturbance: Real,
+    /// Innovation y − ω⁻ [rad/s] (0 when the measurement was missing).
+    pub innovation: Real,
+    /// Diagnostic flags ([`crate::flags`]).
+    pub flags: u32,
+}
+
+/// Configuration of [`ModifiedKalman`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModifiedKalmanConfig {
+    /// Wheel model (eq. 15).
+    pub model: WheelModel,
+    /// Measurement noise.
+    pub noise: SpeedNoise,
+    /// q, intensity of the white process noise on ω̇ [(rad/s)²/s], (0, 1e6].
+    /// Default 50: the model error that the disturbance observer leaves.
+    pub process_noise: Real,
+    /// Bandwidth of the disturbance observer's low-pass [rad/s], (0, 1e4]. Eq. 21
+    /// differentiates the speed error; a real observer must low-pass that
+    /// derivative. Default 30 rad/s.
+    pub observer_cutoff: Real,
+    /// Hand-tuned discrete gain L ∈ (0, 1] replacing the Riccati gain (the thesis
+    /// used L = 0.1 at 100 Hz, Sec. 3.7.1). `None` = steady-state gain from the DARE.
+    pub gain_override: Option<Real>,
+}
+
+impl ModifiedKalmanConfig {
+    /// Validate.
+    ///
+    /// # Bad input
+    /// An error names the field (`filter.process_noise`, `filter.observer_cutoff`,
+    /// `filter.gain`, `filter.angle_noise`, `filter.speed_noise`).
+    pub fn new(
+        model: WheelModel,
+        noise: SpeedNoise,
+        process_noise: Real,
+        observer_cutoff: Real,
+        gain_override: Option<Real>,
+    ) -> Result<Self, ConfigError> {
+        noise.validate()?;
+        check_range("filter.process_noise", process_noise, 1e-12, 1e6)?;
+        check_range("filter.observer_cutoff", observer_cutoff, 1e-6, 1e4)?;
+        if let Some(l) = gain_override {
+            check_range("filter.gain", l, 1e-6, 1.0)?;
+        }
+        Ok(Self {
+            model,
+            noise,
+            process_noise,
+            observer_cutoff,
+            gain_override,
+        })
+    }
+}
+
+/// Cache of a steady-state gain computed for one step size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GainCache<G: Copy> {
+    dt: Real,
+    gain: G,
+}
+
+/// Relative change of `dt` above which the steady-state gain is recomputed
+/// (timing jitter below this does not change the gain appreciably).
+const DT_REGAIN: Real = 0.01;
+
+#[inline]
+fn needs_regain(cached: Real, dt: Real) -> bool {
+    cached.is_nan() || cached <= 0.0 || fabs(dt - cached) > DT_REGAIN * cached
+}
+
+/// The thesis's modified Kalman filter (eq. 15–22).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModifiedKalman {
+    cfg: ModifiedKalmanConfig,
+    omega: Real,
+    omega_model: Real,
+    err_prev: Real,
+    err_valid: bool,
+    dt_since_err: Real,
+    disturbance: Real,
+    last_input: Real,
+    cache: GainCache<Real>,
+    initialized: bool,
+    last: SpeedEstimate,
+}
+
+impl ModifiedKalman {
+    /// A filter at rest (ω̂ = 0); the first valid measurement initialises it.
+    pub fn new(cfg: ModifiedKalmanConfig) -> Self {
+        Self {
+            cfg,
+            omega: 0.0,
+            omega_model: 0.0,
+            err_prev: 0.0,
+            err_valid: false,
+            dt_since_err: 0.0,
+            disturbance: 0.0,
+            last_input: 0.0,
+            cache: GainCache { dt: 0.0, gain: 0.0 },
+            initialized: false,
+            last: SpeedEstimate::default(),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ModifiedKalmanConfig {
+        &self.cfg
+    }
+
+    /// Steady-state discrete gain for step `dt` (eq. 17–18, discretised): the scalar
+    /// DARE with φ = e^{a dt}, Q = q·dt, R = noise variance at dt.
+    pub fn steady_gain(&self, dt: Real) -> Real {
+        if let Some(l) = self.cfg.gain_override {
+            return l;
+        }
+        let (phi, _) = self.cfg.model.discretize(dt);
+        let r = self.cfg.noise.variance(dt);
+        match dare_scalar(phi, self.cfg.process_noise * dt, r) {
+            Some(p) => p / (p + r),
+            None => 1.0,
+        }
+    }
+
+    /// One filter step.
+    pub fn step(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+        if !dt_ok(dt) {
+            let mut out = self.last;
+            out.flags = BAD_DT;
+            return out;
+        }
+        let mut flags = 0;
+        let u = if m.input.is_finite() {
+            self.last_input = m.input;
+            m.input
+        } else {
+            flags |= MISSING_INPUT;
+            self.last_input
+        };
+        let y = m.omega;
+        let have_y = y.is_finite();
+        if !have_y {
+            flags |= MISSING_MEASUREMENT;
+        }
+        if !self.initialized && have_y {
+            self.omega = y;
+            self.omega_model = y;
+            self.initialized = true;
+        }
+        if needs_regain(self.cache.dt, dt) {
+            self.cache = GainCache {
+                dt,
+                gain: self.steady_gain(dt),
+            };
+        }
+        let model = self.cfg.model;
+        let (a, b) = (model.a(), model.b());
+        let (phi, gamma) = model.discretize(dt);
+        // Eq. 19: the ideal motor model, run open loop on u.
+        self.omega_model = phi * self.omega_model + gamma * b * u;
+        self.dt_since_err += dt;
+        if have_y {
+            // Eq. 21: τ_D = ė + (B̂/Ĵ) e, e = ω − ω_model. The derivative is taken
+            // over the time since the last valid error and low-passed (observer
+            // bandwidth), since ė of a quantised speed is pure noise otherwise.
+            let e = y - self.omega_model;
+            if self.err_valid {
+                let raw = (e - self.err_prev) / self.dt_since_err - a * e;
+                let c = lowpass_coeff(self.cfg.observer_cutoff, self.dt_since_err);
+                self.disturbance += c * (raw - self.disturbance);
+            }
+            self.err_prev = e;
+            self.err_valid = true;
+            self.dt_since_err = 0.0;
+        }
+        // Eq. 22: prediction with the disturbance added to the model (the printed
+        // "τ̇_D" is the disturbance term itself, DESIGN.md 3.3).
+        let prior = phi * self.omega + gamma * (b * u + self.disturbance);
+        let mut innovation = 0.0;
+        self.omega = if have_y {
+            innovation = y - prior;
+            prior + self.cache.gain * innovation
+        } else {
+            prior
+        };
+        if !(self.omega.is_finite() && self.disturbance.is_finite() && self.omega_model.is_finite())
+        {
+            let reset = if have_y { y } else { 0.0 };
+            self.omega = reset;
+            self.omega_model = reset;
+            self.disturbance = 0.0;
+            self.err_valid = false;
+            flags |= STATE_RESET;
+        }
+        self.last = SpeedEstimate {
+            omega: self.omega,
+            omega_dot: a * self.omega + b * u + self.disturbance,
+            disturbance: self.disturbance,
+            innovation,
+            flags,
+        };
+        self.last
+    }
+}
+
+/// Configuration of [`AugmentedKalman`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentedKalmanConfig {
+    /// Wheel model (eq. 15).
+    pub model: WheelModel,
+    /// Measurement noise.
+    pub noise: SpeedNoise,
+    /// q_ω, white-noise intensity on ω̇ [(rad/s)²/s], [0, 1e6]. Default 1.
+    pub process_noise: Real,
+    /// q_d, white-noise intensity on ḋ (d is a random walk) [(rad/s²)²/s], (0, 1e12].
+    /// Sets how fast the filter follows a changing load. Default 2e5.
+    pub disturbance_noise: Real,
+}
+
+impl AugmentedKalmanConfig {
+    /// Validate; also checks that the Riccati equation has a solution at `nominal_dt`.
+    ///
+    /// # Bad input
+    /// Errors name `filter.process_noise`, `filter.disturbance_noise`,
+    /// `filter.angle_noise`, `filter.speed_noise`, or `filter.riccati` when no
+    /// steady-state gain exists.
+    pub fn new(
+        model: WheelModel,
+        noise: SpeedNoise,
+        process_noise: Real,
+        disturbance_noise: Real,
+        nominal_dt: Real,
+    ) -> Result<Self, ConfigError> {
+        noise.validate()?;
+        check_range("filter.process_noise", process_noise, 0.0, 1e6)?;
+        check_range("filter.disturbance_noise", disturbance_noise, 1e-12, 1e12)?;
+        check_range("dt", nominal_dt, 1e-6, 10.0)?;
+        let cfg = Self {
+            model,
+            noise,
+            process_noise,
+            disturbance_noise,
+        };
+        if cfg.steady_gain(nominal_dt).is_none() {
+            return Err(ConfigError::NoConvergence {
+                field: "filter.riccati",
+            });
+        }
+        Ok(cfg)
+    }
+
+    /// Discrete model (F, G) over `dt`: ω' = φω + γ(bu + d), d' = d.
+    pub fn discrete(&self, dt: Real) -> (Mat2, [Real; 2]) {
+        let (phi, gamma) = self.model.discretize(dt);
+        ([[phi, gamma], [0.0, 1.0]], [gamma * self.model.b(), 0.0])
+    }
+
+    /// Discrete process covariance over `dt` (white noise on ω̇ and ḋ, first
+    /// order in the coupling): Q = [[q_ω dt + q_d dt³/3, q_d dt²/2], [q_d dt²/2, q_d dt]].
+    pub fn process_covariance(&self, dt: Real) -> Mat2 {
+        let qd = self.disturbance_noise;
+        [
+            [
+                self.process_noise * dt + qd * dt * dt * dt / 3.0,
+                qd * dt * dt / 2.0,
+            ],
+            [qd * dt * dt / 2.0, qd * dt],
+        ]
+    }
+
+    /// Steady-state Kalman gain [K_ω, K_d] at step `dt` (DARE, SDA solver).
+    pub fn steady_gain(&self, dt: Real) -> Option<[Real; 2]> {
+        let (f, _) = self.discrete(dt);
+        let h = [1.0, 0.0];
+        let r = self.noise.variance(dt);
+        let p = dare_2x2(&f, &h, &self.process_covariance(dt), r)?;
+        Some(gain_2x2(&p, &h, r))
+    }
+}
+
+/// Augmented-state [ω, d] steady-state Kalman filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentedKalman {
+    cfg: AugmentedKalmanConfig,
+    x: [Real; 2],
+    last_input: Real,
+    cache: GainCache<[Real; 2]>,
+    initialized: bool,
+    last: SpeedEstimate,
+}
+
+impl AugmentedKalman {
+    /// A filter at rest; the first valid measurement initialises ω̂.
+    pub fn new(cfg: AugmentedKalmanConfig) -> Self {
+        Self {
+            cfg,
+            x: [0.0, 0.0],
+            last_input: 0.0,
+            cache: GainCache {
+                dt: 0.0,
+                gain: [0.0, 0.0],
+            },
+            initialized: false,
+            last: SpeedEstimate::default(),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AugmentedKalmanConfig {
+        &self.cfg
+    }
+
+    /// The gain in use (after at least one step).
+    pub fn gain(&self) -> [Real; 2] {
+        self.cache.gain
+    }
+
+    /// One filter step.
+    pub fn step(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+        if !dt_ok(dt) {
+            let mut out = self.last;
+            out.flags = BAD_DT;
+            return out;
+        }
+        let mut flags = 0;
+        let u = if m.input.is_finite() {
+            self.last_input = m.input;
+            m.input
+        } else {
+            flags |= MISSING_INPUT;
+            self.last_input
+        };
+        let y = m.omega;
+        let have_y = y.is_finite();
+        if !have_y {
+            flags |= MISSING_MEASUREMENT;
+        }
+        if !self.initialized && have_y {
+            self.x = [y, 0.0];
+            self.initialized = true;
+        }
+        if needs_regain(self.cache.dt, dt) {
+            // A step size without a Riccati solution keeps the previous gain (the
+            // config was checked at its nominal dt).
+            if let Some(k) = self.cfg.steady_gain(dt) {
+                self.cache = GainCache { dt, gain: k };
+            }
+        }
+        let (f, g) = self.cfg.discrete(dt);
+        let prior = [
+            f[0][0] * self.x[0] + f[0][1] * self.x[1] + g[0] * u,
+            self.x[1],
+        ];
+        let mut innovation = 0.0;
+        self.x = if have_y {
+            innovation = y - prior[0];
+            [
+                prior[0] + self.cache.gain[0] * innovation,
+                prior[1] + self.cache.gain[1] * innovation,
+            ]
+        } else {
+            prior
+        };
+        if !(self.x[0].is_finite() && self.x[1].is_finite()) {
+            self.x = [if have_y { y } else { 0.0 }, 0.0];
+            flags |= STATE_RESET;
+        }
+        let model = self.cfg.model;
+        self.last = SpeedEstimate {
+            omega: self.x[0],
+            omega_dot: model.a() * self.x[0] + model.b() * u + self.x[1],
+            disturbance: self.x[1],
+            innovation,
+            flags,
+        };
+        self.last
+    }
+}
+
+/// Either filter variant behind one interface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedFilter {
+    /// The thesis's modified Kalman filter.
+    Modified(ModifiedKalman),
+    /// The augmented-state [ω, d] filter.
+    Augmented(AugmentedKalman),
+}
+
+impl SpeedFilter {
+    /// One step of whichever variant this is.
+    #[inline]
+    pub fn step(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+        match self {
+            SpeedFilter::Modified(f) => f.step(m, dt),
+            SpeedFilter::Augmented(f) => f.step(m, dt),
+        }
+    }
+}

@@ -1,0 +1,48 @@
+//! Diagnostic flags carried by every block's output (a `u32` bit set).
+//!
+//! A flag says that an input could not be used or a limit was hit *in this
+//! step*; the block still produced a finite output.
+
+/// `dt <= 0` or non-finite: the state was held unchanged.
+pub const BAD_DT: u32 = 1 << 0;
+/// The main measurement (e.g. wheel speed) was NaN/infinite or absent: predicted only.
+pub const MISSING_MEASUREMENT: u32 = 1 << 1;
+/// The control input (voltage/torque) was NaN/infinite: the model ran with the
+/// last valid input.
+pub const MISSING_INPUT: u32 = 1 << 2;
+/// The accelerometer sample was NaN/infinite: the velocity was held (not integrated).
+pub const MISSING_ACCEL: u32 = 1 << 3;
+/// The accelerometer bias is still being estimated (calibration window not over).
+pub const CALIBRATING: u32 = 1 << 4;
+/// A command was clipped at the actuator limit.
+pub const SATURATED: u32 = 1 << 5;
+/// The reference was NaN/infinite: the last valid reference was held.
+pub const MISSING_REFERENCE: u32 = 1 << 6;
+/// An encoder angle/count jump was larger than physically plausible and was
+/// treated as a wrap-around or reset.
+pub const ENCODER_JUMP: u32 = 1 << 7;
+/// An internal state became non-finite and the block reset itself to a safe state.
+pub const STATE_RESET: u32 = 1 << 8;
+/// The slip-velocity estimate was NaN/unavailable (missing upstream data): the
+/// traction controller output was held at a safe value (no torque increase).
+pub const MISSING_SLIP: u32 = 1 << 9;
+
+/// Human-readable names of the flags, in bit order (for logs and reports).
+pub const NAMES: [(&str, u32); 10] = [
+    ("bad_dt", BAD_DT),
+    ("missing_measurement", MISSING_MEASUREMENT),
+    ("missing_input", MISSING_INPUT),
+    ("missing_accel", MISSING_ACCEL),
+    ("calibrating", CALIBRATING),
+    ("saturated", SATURATED),
+    ("missing_reference", MISSING_REFERENCE),
+    ("encoder_jump", ENCODER_JUMP),
+    ("state_reset", STATE_RESET),
+    ("missing_slip", MISSING_SLIP),
+];
+
+/// `true` when `dt` is usable (finite and strictly positive).
+#[inline]
+pub fn dt_ok(dt: crate::Real) -> bool {
+    dt.is_finite() && dt > 0.0
+}

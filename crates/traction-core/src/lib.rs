@@ -1,0 +1,50 @@
+//! # traction-core
+//!
+//! Traction estimation and control for low-speed wheeled robots, built on the
+//! **wheel slip velocity** α = ω − v/r (Terry, *Traction estimation and control
+//! for mobile robots using wheel slip velocity*, eq. 9 and 14). At low speed the
+//! slip ratio λ = 1 − v/(ωr) (eq. 2) is ill-posed (ω → 0 in the denominator); α is a
+//! pure error state with no division.
+//!
+//! This crate is `#![no_std]` and uses no heap: every block is a plain value type
+//! that can live in a static or on the stack of a control task.
+//!
+//! ## Shape of every block
+//! * a `Config`, built by a `new(..) -> Result<Config, ConfigError>` that validates
+//!   every field once and names the field and its allowed range on failure;
+//! * a state (the block itself), created from its config;
+//! * `step(&mut self, input, dt) -> Output`, with `dt` explicit in seconds. The
+//!   output carries the diagnostics (`flags`, see [`flags`]).
+//!
+//! ## Bad input
+//! * A NaN or infinite sample is a *missing* sample: the block predicts without it
+//!   and raises [`flags::MISSING_MEASUREMENT`] (or the flag of that input).
+//! * `dt <= 0` or non-finite `dt` holds the state unchanged and raises
+//!   [`flags::BAD_DT`].
+//! * Nothing panics, allocates, or returns a non-finite command.
+//!
+//! ## Units
+//! SI everywhere: m, s, rad, rad/s, N, N·m, V, kg, kg·m².
+#![no_std]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod control;
+pub mod detect;
+pub mod error;
+pub mod estimate;
+pub mod flags;
+pub mod math;
+pub mod tire;
+
+pub use error::ConfigError;
+
+/// The scalar type of every computation: `f64` by default, `f32` with the `f32` feature.
+#[cfg(not(feature = "f32"))]
+pub type Real = f64;
+/// The scalar type of every computation: `f64` by default, `f32` with the `f32` feature.
+#[cfg(feature = "f32")]
+pub type Real = f32;
+
+/// Standard gravity [m/s²].
+pub const STANDARD_GRAVITY: Real = 9.806_65;

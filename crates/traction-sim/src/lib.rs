@@ -1,0 +1,16 @@
+//! # traction-sim
+//!
+//! Simulator of the thesis's traction test rig (single axle, two geared DC
+//! motors, tether, carpet and sand, encoder and accelerometer models) with
+//! ground truth, and the estimator configuration shared with log analysis.
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod batch;
+pub mod estimator;
+pub mod plant;
+pub mod run;
+pub mod scenario;
+
+pub use run::{simulate, Record};
+pub use scenario::{Scenario, ScenarioError};

@@ -1,0 +1,316 @@
+//! The thesis's test rig (Sec. 3.6, Fig. 4): a single axle with two geared DC
+//! motors driven by voltage, a training wheel, a tether, and a tire/terrain
+//! contact; integrated with a fixed-step semi-implicit Euler scheme (≥ 1 kHz).
+//!
+//! Per wheel i: J ω̇ᵢ = Kᵢ uᵢ − Bᵢ ωᵢ − τ_f,i − r Fᵢ, with Karnopp stick/slip gearbox
+//! friction τ_f. Vehicle: m v̇ = F_R + F_L − F_tether(x, v) − F_res(v), with
+//! Karnopp rolling/terrain resistance. Contact (DESIGN.md 3.1): a tread
+//! deflection u with u̇ = (rω − v) − V_n·u/σ, V_n = max(|v|, |rω|, v_ε), and
+//! F = N·μ(u/σ) + d·u̇ (clipped to N·μ_max): in steady rolling u/σ equals the
+//! symmetric slip κ = (rω − v)/V_n, at standstill the contact is a spring-damper
+//! (the robot holds against the tether preload without creep or chatter).
+use crate::scenario::{Scenario, ScenarioError};
+use traction_core::tire::{normalized_slip, MagicFormula};
+
+/// Velocity band of the Karnopp friction models [rad/s] / [m/s].
+const STICK_BAND_W: f64 = 1e-3;
+const STICK_BAND_V: f64 = 5e-5;
+const G: f64 = 9.80665;
+
+/// Fixed parameters of one drive wheel (after the mismatch is applied).
+#[derive(Debug, Clone)]
+pub struct WheelParams {
+    /// Torque per volt [N·m/V].
+    pub k: f64,
+    /// Damping incl. back-EMF [N·m·s/rad].
+    pub b: f64,
+    /// Inertia [kg·m²].
+    pub j: f64,
+    /// Coulomb and static gearbox friction [N·m].
+    pub coulomb: f64,
+    /// Breakaway torque [N·m].
+    pub stiction: f64,
+    /// Normal load [N].
+    pub normal: f64,
+    /// Tire curve of this wheel.
+    pub mf: MagicFormula,
+    /// κ at the μ peak.
+    pub peak_slip: f64,
+}
+
+/// State of one drive wheel.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WheelState {
+    /// Angle [rad].
+    pub theta: f64,
+    /// Speed [rad/s].
+    pub omega: f64,
+    /// Tread deflection [m].
+    pub deflection: f64,
+    /// Last traction force [N].
+    pub force: f64,
+}
+
+/// The rig.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    /// Right, left.
+    pub wheels: [WheelParams; 2],
+    /// Wheel states, right then left.
+    pub ws: [WheelState; 2],
+    /// Position from the start [m].
+    pub x: f64,
+    /// Speed [m/s].
+    pub v: f64,
+    /// Last acceleration [m/s²].
+    pub accel: f64,
+    /// Sinkage [m].
+    pub sinkage: f64,
+    /// Last tether force [N].
+    pub tether_force: f64,
+    mass: f64,
+    radius: f64,
+    sigma: f64,
+    damping: f64,
+    floor: f64,
+    res_static: f64,
+    res_coulomb: f64,
+    res_viscous: f64,
+    tether: Option<([f64; 3], f64)>,
+    dig_rate: f64,
+    max_sinkage: f64,
+    sinkage_grip: f64,
+    wheelbase: f64,
+}
+
+impl Plant {
+    /// Build from a validated scenario.
+    pub fn new(s: &Scenario) -> Result<Self, ScenarioError> {
+        let mf = s.magic_formula()?;
+        let m = &s.motor;
+        let mm = &s.mismatch;
+        let load = s.robot.mass * G * s.robot.drive_load_fraction / 2.0;
+        let wheel = |k_rel: f64,
+                     f_rel: f64,
+                     n_rel: f64,
+                     d_rel: f64|
+         -> Result<WheelParams, ScenarioError> {
+            let k = m.torque_per_volt * (1.0 + k_rel);
+            let tire = MagicFormula::new(mf.b, mf.c, mf.d * (1.0 + d_rel), mf.e)?;
+            Ok(WheelParams {
+                k,
+                b: m.viscous + k * m.back_emf,
+                j: m.inertia,
+                coulomb: m.coulomb * (1.0 + f_rel) + s.terrain.wheel_coulomb_resistance,
+                stiction: m.stiction * (1.0 + f_rel) + s.terrain.wheel_static_resistance,
+                normal: load * (1.0 + n_rel),
+                peak_slip: tire.peak_slip(),
+                mf: tire,
+            })
+        };
+        let right = wheel(0.0, 0.0, 0.0, 0.0)?;
+        let left = wheel(
+            mm.torque_per_volt,
+            mm.friction,
+            mm.normal_load,
+            mm.peak_friction,
+        )?;
+        // Start in static equilibrium: the tread deflections carry the tether
+        // preload (a robot placed on the ground and let settle before the run).
+        let preload = if s.tether.enabled {
+            Self::tether_static(&s.tether.coefficients, 0.0)
+        } else {
+            0.0
+        };
+        let mut ws = [WheelState::default(); 2];
+        let total_normal = right.normal + left.normal;
+        for (st, p) in ws.iter_mut().zip([&right, &left]) {
+            let share = preload * p.normal / total_normal;
+            let kappa = invert_mu(&p.mf, share / p.normal, p.peak_slip);
+            st.deflection = kappa * s.surface.relaxation_length;
+            st.force = share;
+        }
+        Ok(Self {
+            wheels: [right, left],
+            ws,
+            x: 0.0,
+            v: 0.0,
+            accel: 0.0,
+            sinkage: 0.0,
+            tether_force: 0.0,
+            mass: s.robot.mass,
+            radius: s.robot.wheel_radius,
+            sigma: s.surface.relaxation_length,
+            damping: s.surface.contact_damping,
+            floor: s.surface.slip_floor,
+            res_static: s.robot.rolling_static + s.terrain.static_resistance,
+            res_coulomb: s.robot.rolling_coulomb + s.terrain.coulomb_resistance,
+            res_viscous: s.robot.rolling_viscous,
+            tether: if s.tether.enabled {
+                Some((s.tether.coefficients, s.tether.damping))
+            } else {
+                None
+            },
+            dig_rate: s.terrain.dig_rate,
+            max_sinkage: s.terrain.max_sinkage,
+            sinkage_grip: s.terrain.sinkage_grip,
+            wheelbase: s.robot.wheelbase,
+        })
+    }
+
+    /// Wheel radius [m].
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// Static tether force at `x` [N]: c0 + c1 x + c2 x², flat beyond the vertex, ≥ 0.
+    pub fn tether_static(coef: &[f64; 3], x: f64) -> f64 {
+        let [c0, c1, c2] = *coef;
+        let mut xc = x;
+        if c2 < 0.0 {
+            let vertex = -c1 / (2.0 * c2);
+            if vertex > 0.0 && xc > vertex {
+                xc = vertex;
+            }
+        }
+        (c0 + c1 * xc + c2 * xc * xc).max(0.0)
+    }
+
+    /// Multiplier of the grip from sinkage (firmer ground below loose sand).
+    #[inline]
+    fn grip(&self) -> f64 {
+        if self.max_sinkage > 0.0 {
+            1.0 + self.sinkage_grip * (self.sinkage / self.max_sinkage)
+        } else {
+            1.0
+        }
+    }
+
+    /// Pitch of the robot [rad], nose up positive: the drive axle (front) sinks.
+    pub fn pitch(&self) -> f64 {
+        -(self.sinkage / self.wheelbase).atan()
+    }
+
+    /// Deflection slip κ_c = u/σ of wheel `i` (the slip that generates the force).
+    pub fn contact_slip(&self, i: usize) -> f64 {
+        self.ws[i].deflection / self.sigma
+    }
+
+    /// Symmetric kinematic slip of wheel `i` (DESIGN.md 3.1).
+    pub fn kinematic_slip(&self, i: usize) -> f64 {
+        normalized_slip(self.ws[i].omega, self.v, self.radius, self.floor)
+    }
+
+    /// Advance by `h` [s] with voltages `u` = [right, left] [V] held.
+    pub fn step(&mut self, u: [f64; 2], h: f64) {
+        let r = self.radius;
+        let grip = self.grip();
+        let mut forces = [0.0; 2];
+        // Wheels.
+        for i in 0..2 {
+            let p = &self.wheels[i];
+            let s = self.ws[i];
+            let vn = self.v.abs().max((r * s.omega).abs()).max(self.floor);
+            let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
+            let limit = p.normal * grip * p.mf.d;
+            let f = (p.normal * grip * p.mf.mu(s.deflection / self.sigma) + self.damping * rate)
+                .clamp(-limit, limit);
+            forces[i] = f;
+            let drive = p.k * u[i] - p.b * s.omega - r * f;
+            let omega = karnopp(s.omega, drive, p.coulomb, p.stiction, p.j, h, STICK_BAND_W);
+            self.ws[i].omega = omega;
+            self.ws[i].force = f;
+        }
+        // Vehicle.
+        let tether = match self.tether {
+            Some((c, d)) => {
+                let fs = Self::tether_static(&c, self.x);
+                if fs > 0.0 {
+                    (fs + d * self.v).max(0.0)
+                } else {
+                    0.0
+                }
+            }
+            None => 0.0,
+        };
+        self.tether_force = tether;
+        let net = forces[0] + forces[1] - tether - self.res_viscous * self.v;
+        let v_new = karnopp(
+            self.v,
+            net,
+            self.res_coulomb,
+            self.res_static,
+            self.mass,
+            h,
+            STICK_BAND_V,
+        );
+        self.accel = (v_new - self.v) / h;
+        self.v = v_new;
+        // Positions (semi-implicit: new speeds); the deflection's relaxation term is
+        // implicit, so it is stable for any relaxation rate.
+        self.x += h * self.v;
+        let mut slip_speed: f64 = 0.0;
+        for i in 0..2 {
+            let s = &mut self.ws[i];
+            s.theta += h * s.omega;
+            let vs = r * s.omega - self.v;
+            let vn = self.v.abs().max((r * s.omega).abs()).max(self.floor);
+            s.deflection = (s.deflection + h * vs) / (1.0 + h * vn / self.sigma);
+            slip_speed = slip_speed.max(vs.abs());
+        }
+        if self.dig_rate > 0.0 && self.max_sinkage > 0.0 {
+            let dz = self.dig_rate * slip_speed * (1.0 - self.sinkage / self.max_sinkage);
+            self.sinkage = (self.sinkage + h * dz.max(0.0)).min(self.max_sinkage);
+        }
+    }
+}
+
+/// The slip κ ∈ [0, κ_peak] with μ(κ) = `mu` (bisection); κ_peak if `mu` is beyond the peak.
+fn invert_mu(mf: &MagicFormula, mu: f64, peak: f64) -> f64 {
+    let hi0 = if peak.is_finite() { peak } else { 10.0 };
+    if mu <= 0.0 {
+        return 0.0;
+    }
+    if mf.mu(hi0) <= mu {
+        return hi0;
+    }
+    let (mut lo, mut hi) = (0.0, hi0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if mf.mu(mid) < mu {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Karnopp stick/slip friction on one velocity: `drive` is every other force; a
+/// body inside the band whose drive is below breakaway sticks (velocity 0);
+/// otherwise Coulomb friction opposes motion and cannot reverse it within a step.
+#[inline]
+fn karnopp(
+    vel: f64,
+    drive: f64,
+    coulomb: f64,
+    stiction: f64,
+    inertia: f64,
+    h: f64,
+    band: f64,
+) -> f64 {
+    if vel.abs() < band {
+        if drive.abs() <= stiction {
+            return 0.0;
+        }
+        let f = drive - coulomb * drive.signum();
+        return vel + h * f / inertia;
+    }
+    let f = drive - coulomb * vel.signum();
+    let next = vel + h * f / inertia;
+    if next * vel < 0.0 && drive.abs() <= stiction {
+        0.0
+    } else {
+        next
+    }
+}

@@ -1,0 +1,345 @@
+//! The closed loop: plant at `plant_rate`, sensors sampled and controllers run at
+//! `control_rate` with a zero-order hold on the voltage, both filter variants on
+//! the same data, ground truth recorded with every sample.
+use crate::estimator::{Variant, WheelChain};
+use crate::plant::Plant;
+use crate::scenario::{Scenario, ScenarioError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use traction_core::control::tracker::{SpeedTracker, TrackerConfig, TrackerInput};
+use traction_core::detect::TractionDetector;
+use traction_core::estimate::accel::{AccelConditioner, AccelSample};
+use traction_core::estimate::kalman::{SpeedMeasurement, SpeedNoise};
+use traction_core::estimate::WheelModel;
+
+/// Wheel names, in the order of every per-wheel array.
+pub const WHEELS: [&str; 2] = ["right", "left"];
+
+/// A recorded run: named columns sampled at the control rate.
+#[derive(Debug, Clone, Default)]
+pub struct Record {
+    /// Column names.
+    pub names: Vec<String>,
+    /// Columns (same order as `names`), all of equal length.
+    pub columns: Vec<Vec<f64>>,
+}
+
+impl Record {
+    /// The column called `name`.
+    pub fn get(&self, name: &str) -> Option<&[f64]> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.columns[i].as_slice())
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.len())
+    }
+
+    /// `true` when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Column layout of [`Record`], built once per run.
+fn column_names() -> Vec<String> {
+    let mut n: Vec<String> = [
+        "time",
+        "accel.x",
+        "ref.theta",
+        "ref.omega",
+        "truth.x",
+        "truth.v",
+        "truth.accel",
+        "truth.tether_force",
+        "truth.pitch",
+        "truth.sinkage",
+        "tether.volts",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for w in WHEELS {
+        for c in ["counts", "position", "voltage", "omega_meas"] {
+            n.push(format!("{w}.{c}"));
+        }
+        for c in [
+            "theta",
+            "omega",
+            "ground_speed",
+            "alpha",
+            "lambda",
+            "kappa",
+            "contact_slip",
+            "mu",
+            "force",
+            "past_peak",
+        ] {
+            n.push(format!("truth.{w}.{c}"));
+        }
+    }
+    for v in Variant::ALL {
+        for w in WHEELS {
+            for c in [
+                "omega",
+                "ground_speed",
+                "alpha",
+                "alpha_dot",
+                "disturbance",
+                "state",
+                "flags",
+            ] {
+                n.push(format!("est.{}.{w}.{c}", v.name()));
+            }
+        }
+    }
+    n
+}
+
+/// Sensor models (encoder quantisation, accelerometer with bias, noise, vibration,
+/// tilt, a foam mount low-pass, resolution and range).
+struct Sensors {
+    cpr: f64,
+    bias: f64,
+    white_std: f64,
+    vib_gain: f64,
+    wm: f64,
+    mount: [f64; 2],
+    resolution: f64,
+    range: f64,
+}
+
+impl Sensors {
+    fn new(s: &Scenario, rng: &mut ChaCha8Rng) -> Self {
+        let a = &s.sensors.accelerometer;
+        let bias = if a.bias > 0.0 {
+            rng.random_range(-a.bias..=a.bias)
+        } else {
+            0.0
+        };
+        Self {
+            cpr: s.sensors.encoder.counts_per_rev,
+            bias,
+            white_std: a.noise_density * (s.timing.control_rate / 2.0).sqrt(),
+            vib_gain: a.vibration,
+            wm: 2.0 * std::f64::consts::PI * a.mount_frequency,
+            mount: [0.0, 0.0],
+            resolution: a.resolution,
+            range: a.range,
+        }
+    }
+
+    /// Counts of an angle (floor quantisation, like a quadrature counter).
+    fn counts(&self, theta: f64) -> f64 {
+        (theta * self.cpr / (2.0 * std::f64::consts::PI)).floor()
+    }
+
+    /// Advance the foam mount (2nd order, ζ = 0.7) at the plant rate; input is the
+    /// specific force plus motor vibration.
+    fn mount_step(&mut self, specific_force: f64, wheel_speed: f64, h: f64, rng: &mut ChaCha8Rng) {
+        let n: f64 = StandardNormal.sample(rng);
+        let input = specific_force + self.vib_gain * wheel_speed.abs() * n;
+        let [y, yd] = self.mount;
+        let ydd = self.wm * self.wm * (input - y) - 2.0 * 0.7 * self.wm * yd;
+        let yd = yd + h * ydd;
+        self.mount = [y + h * yd, yd];
+    }
+
+    fn accel_sample(&self, rng: &mut ChaCha8Rng) -> f64 {
+        let n: f64 = StandardNormal.sample(rng);
+        let mut a = self.mount[0] + self.bias + self.white_std * n;
+        if self.resolution > 0.0 {
+            a = (a / self.resolution).round() * self.resolution;
+        }
+        a.clamp(-self.range, self.range)
+    }
+}
+
+/// The controller/filter model of the motor (nominal, with the scenario's model error).
+pub fn nominal_model(s: &Scenario) -> WheelModel {
+    let me = &s.controller.model_error;
+    let m = &s.motor;
+    WheelModel {
+        inertia: m.inertia * (1.0 + me.inertia),
+        damping: m.damping() * (1.0 + me.damping),
+        input_gain: m.torque_per_volt * (1.0 + me.torque_per_volt),
+    }
+}
+
+/// Run one scenario with `seed`.
+///
+/// # Bad input
+/// An invalid scenario is refused before anything runs (see [`Scenario::validate`]).
+pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
+    s.validate()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut plant = Plant::new(s)?;
+    let mut sensors = Sensors::new(s, &mut rng);
+    let r = s.robot.wheel_radius;
+    let tc = 1.0 / s.timing.control_rate;
+    let sub = (s.timing.plant_rate / s.timing.control_rate).round() as usize;
+    let h = tc / sub as f64;
+    let n_steps = (s.timing.duration / tc).round() as usize + 1;
+    let model = nominal_model(s);
+    let noise = SpeedNoise {
+        angle_std: s
+            .estimator
+            .filter
+            .angle_noise
+            .unwrap_or(SpeedNoise::encoder(sensors.cpr).angle_std),
+        speed_std: s.estimator.filter.speed_noise,
+    };
+    let det = s.estimator.detector.config()?;
+    let mut chains: Vec<[WheelChain; 2]> = Vec::new();
+    for v in Variant::ALL {
+        let mk = || -> Result<WheelChain, ScenarioError> {
+            Ok(WheelChain {
+                filter: s.estimator.filter(v, model, noise, tc)?,
+                detector: TractionDetector::new(det),
+            })
+        };
+        chains.push([mk()?, mk()?]);
+    }
+    let mut accel = AccelConditioner::new(s.estimator.accel_config()?);
+    let gains = [&s.controller.right, &s.controller.left];
+    let mut trackers = [0, 1].map(|i| {
+        SpeedTracker::new(TrackerConfig {
+            kp: gains[i].kp,
+            ki: gains[i].ki,
+            feedforward: model.damping / model.input_gain,
+            inertia_feedforward: 0.0,
+            voltage_limit: s.motor.voltage_limit,
+        })
+    });
+    let names = column_names();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(n_steps); names.len()];
+    let q = 2.0 * std::f64::consts::PI / sensors.cpr;
+    let mut prev_counts = [0.0; 2];
+    let mut u_applied = [0.0; 2];
+    let mut row: Vec<f64> = Vec::with_capacity(names.len());
+    for k in 0..n_steps {
+        let t = k as f64 * tc;
+        // --- sample the sensors at t
+        let counts = [0, 1].map(|i| sensors.counts(plant.ws[i].theta));
+        let omega_meas = [0, 1].map(|i| {
+            if k == 0 {
+                0.0
+            } else {
+                (counts[i] - prev_counts[i]) * q / tc
+            }
+        });
+        prev_counts = counts;
+        let a_meas = sensors.accel_sample(&mut rng);
+        // --- estimation (input = the voltage applied over the last interval)
+        let acc = accel.step(
+            AccelSample {
+                forward: a_meas,
+                pitch: f64::NAN,
+            },
+            tc,
+        );
+        let mut est = [[Default::default(); 2]; 2];
+        for (vi, ch) in chains.iter_mut().enumerate() {
+            for i in 0..2 {
+                est[vi][i] = ch[i].step(
+                    SpeedMeasurement {
+                        omega: omega_meas[i],
+                        input: u_applied[i],
+                    },
+                    &acc,
+                    r,
+                    tc,
+                );
+            }
+        }
+        // --- control
+        let (th_r, om_r, ac_r) = s.reference.at(t);
+        let mut u_cmd = [0.0; 2];
+        for i in 0..2 {
+            u_cmd[i] = trackers[i]
+                .step(
+                    TrackerInput {
+                        theta: counts[i] * q,
+                        theta_ref: th_r,
+                        omega_ref: om_r,
+                        accel_ref: ac_r,
+                    },
+                    tc,
+                )
+                .voltage;
+        }
+        // --- record (truth at t, before the new command acts)
+        row.clear();
+        row.extend_from_slice(&[
+            t,
+            a_meas,
+            th_r,
+            om_r,
+            plant.x,
+            plant.v,
+            plant.accel,
+            plant.tether_force,
+            plant.pitch(),
+            plant.sinkage,
+            plant.x / s.tether.meters_per_volt,
+        ]);
+        for i in 0..2 {
+            let w = plant.ws[i];
+            let p = &plant.wheels[i];
+            let kc = plant.contact_slip(i);
+            let lambda = if (w.omega * r).abs() > 1e-4 {
+                1.0 - plant.v / (w.omega * r)
+            } else {
+                f64::NAN
+            };
+            row.extend_from_slice(&[
+                counts[i],
+                counts[i] * q,
+                u_cmd[i],
+                omega_meas[i],
+                w.theta,
+                w.omega,
+                plant.v / r,
+                w.omega - plant.v / r,
+                lambda,
+                plant.kinematic_slip(i),
+                kc,
+                p.mf.mu(kc),
+                w.force,
+                if kc.abs() > p.peak_slip { 1.0 } else { 0.0 },
+            ]);
+        }
+        for e in &est {
+            for o in e {
+                row.extend_from_slice(&[
+                    o.slip.omega,
+                    o.slip.ground_speed,
+                    o.slip.alpha,
+                    o.slip.alpha_dot,
+                    o.slip.disturbance,
+                    o.detector.state as u8 as f64,
+                    (o.slip.flags | o.detector.flags) as f64,
+                ]);
+            }
+        }
+        for (c, v) in cols.iter_mut().zip(row.iter()) {
+            c.push(*v);
+        }
+        // --- apply (zero-order hold) and integrate the plant to the next sample
+        u_applied = u_cmd;
+        for _ in 0..sub {
+            let spec = plant.accel + 9.80665 * plant.pitch().sin();
+            let ws = 0.5 * (plant.ws[0].omega.abs() + plant.ws[1].omega.abs());
+            sensors.mount_step(spec, ws, h, &mut rng);
+            plant.step(u_applied, h);
+        }
+    }
+    Ok(Record {
+        names,
+        columns: cols,
+    })
+}

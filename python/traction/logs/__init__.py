@@ -1,0 +1,59 @@
+"""Robot logs in and results out: ROBOT.toml, CSV and ROS 2 bag readers, the
+time-fused estimator timeline, and writers (CSV, Parquet, events.json, MCAP).
+
+Typical use::
+
+    from traction.logs import load_robot, read_log, build_timeline, write_results
+
+    robot = load_robot("ROBOT.toml")
+    log = read_log(["run_pro.csv", "run_imu.csv"], robot)   # or read_log("bag_dir", robot)
+    print(log.report.summary())
+    tl = build_timeline(log, robot)                          # t, omega_meas, u, accel_forward
+    cfg_json = robot.estimator_config_json()                 # for the native estimator
+
+This subpackage does not import the native extension: it works without it.
+"""
+
+from .errors import LogError, RobotConfigError
+from .readers import read_bag, read_csv, read_log
+from .robot import (
+    CalibrationConfig,
+    ImuConfig,
+    LogConfig,
+    MotorConfig,
+    RobotConfig,
+    WheelConfig,
+    load_robot,
+    parse_robot,
+)
+from .streams import LogData, ReadReport, Stream, StreamReport, WheelLog
+from .timeline import Timeline, TimelineWheel, build_timeline
+from .writers import Event, write_results, write_sim_log_bag, write_sim_log_csv
+
+__all__ = [
+    "CalibrationConfig",
+    "Event",
+    "ImuConfig",
+    "LogConfig",
+    "LogData",
+    "LogError",
+    "MotorConfig",
+    "ReadReport",
+    "RobotConfig",
+    "RobotConfigError",
+    "Stream",
+    "StreamReport",
+    "Timeline",
+    "TimelineWheel",
+    "WheelConfig",
+    "WheelLog",
+    "build_timeline",
+    "load_robot",
+    "parse_robot",
+    "read_bag",
+    "read_csv",
+    "read_log",
+    "write_results",
+    "write_sim_log_bag",
+    "write_sim_log_csv",
+]

@@ -1,0 +1,758 @@
+"""ROBOT.toml: what a log contains and how to turn it into estimator inputs.
+
+A ROBOT.toml describes one robot: wheel radius, wheels (and where each wheel's
+signals are in a CSV or a ROS 2 bag), the accelerometer axis, the stationary
+calibration window, optionally the motor model and estimator tuning. It is
+validated once, on load: an unknown key raises :class:`RobotConfigError` naming
+the key and listing the allowed ones; a value out of range names the field and
+the range.
+
+Schema (every key except ``robot.wheel_radius`` and ``wheels[].name`` is optional)::
+
+    [robot]
+    name = "my-robot"          # free text
+    wheel_radius = 0.05        # r [m], (0, 10]                               REQUIRED
+    counts_per_rev = 4096      # encoder counts per WHEEL revolution, (0, 1e9]; needed for
+                               #   <wheel>.counts
+    max_wheel_speed = 100.0    # [rad/s], (0, 1e5], default 100: a jump of the wheel angle
+                               #   faster than this is an encoder reset, not motion
+
+    [log]
+    time_column = "time"       # CSV time column [s], default "time" (every CSV file has one)
+    stamp = "header"           # bags: "header" (header.stamp, default) | "receive" (bag time)
+    gap_periods = 3.0          # an interval > gap_periods x median period is a gap, (1, 1e6]
+
+    [[wheels]]                 # one table per wheel, at least one
+    name = "right"             # [A-Za-z0-9_-]+, unique                       REQUIRED
+    sign = 1                   # +1 | -1: multiplies angle, speed and input (mirrored motor)
+    speed_source = "auto"      # "auto" | "velocity" | "position" | "counts". auto: velocity
+                               #   if logged, else position, else counts. Positions are
+                               #   preferred over a logged velocity only if set here.
+    velocity_unit = "rad/s"    # "rad/s" | "m/s" (m/s = rim speed, divided by wheel_radius)
+    position_wrap = "auto"     # "auto" | "none" | period [rad]: auto unwraps a +-pi or
+                               #   [0, 2 pi) wrapped angle
+    counts_wrap = "auto"       # "auto" | "none" | modulus [counts] (65536, 4294967296):
+                               #   auto detects a 16- or 32-bit counter wrap
+    # CSV column names (defaults "<name>.position", "<name>.counts", "<name>.velocity",
+    # "<name>.voltage", "<name>.current", "<name>.effort"):
+    position_column = "right.position"   # [rad]
+    counts_column = "right.counts"       # [counts]
+    velocity_column = "right.velocity"   # [velocity_unit]
+    voltage_column = "right.voltage"     # [V]
+    current_column = "right.current"     # [A]
+    effort_column = "right.effort"       # [N m]
+    # ROS 2 bags:
+    joint_topic = "/joint_states"        # sensor_msgs/msg/JointState topic
+    joint = "right"                      # joint name in JointState.name (default: name)
+    voltage_topic = "/right/voltage"     # std_msgs/msg/Float64 [V] (default "/<name>/voltage")
+    current_topic = "/right/current"     # std_msgs/msg/Float64 [A] (default "/<name>/current")
+
+    [imu]
+    forward_axis = "x"         # "x" | "y" | "z": sensor axis pointing forward, default "x"
+    forward_sign = 1           # +1 | -1: forward = forward_sign * accel.<forward_axis>
+    gravity_included = true    # REP-145: the accelerometer measures specific force
+                               #   (+9.81 up at rest), default true
+    topic = "/imu/data"        # sensor_msgs/msg/Imu topic (bags), default "/imu/data"
+    accel_x_column = "accel.x" # CSV columns [m/s^2]; also accel_y_column, accel_z_column
+    gyro_x_column = "gyro.x"   # CSV columns [rad/s]; also gyro_y_column, gyro_z_column
+
+    [calibration]
+    stationary_window = 0.5    # [s], [0, 60], default 0.5: the accelerometer bias is the mean
+                               #   of the first stationary_window seconds; 0 = no bias
+
+    [motor]                    # optional; without it the estimator runs without a model
+    input = "voltage"          # "voltage" | "current" | "effort": the input the log gives
+    input_alignment = "previous"  # "previous": a step gets the input logged at the step
+                               #   before (a command, applied until the next tick; default);
+                               #   "sample": the input logged at the step (a measurement)
+    inertia = 0.01             # J [kg m^2] at the wheel, (0, 1e4]; presence enables the model
+    damping = 0.0              # B [N m s/rad] at the wheel, [0, 1e4], default 0; for a voltage
+                               #   input include the back-EMF term K_t K_e N^2 / R_m
+    torque_per_volt = 0.1      # [N m/V] at the wheel, (0, 1e4] (voltage input), or:
+    torque_constant = 0.02     # K_t [N m/A] of the motor, (0, 100]
+    resistance = 1.0           # R_m [ohm], (0, 1e4] (voltage input)
+    gear_ratio = 50.0          # N, motor revolutions per wheel revolution, (0, 1e5], default 1
+
+    [estimator.filter]         # passed verbatim to the native estimator, which validates it
+    [estimator.accel]          # merged over {"bias_window": stationary_window, "cutoff": 50}
+    [estimator.detector]
+
+Input gain G [N m per unit of input, at the wheel]: voltage: ``torque_per_volt`` or
+K_t N / R_m; current: K_t N; effort: 1 (JointState effort is the joint torque).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import RobotConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "AXES",
+    "CalibrationConfig",
+    "ImuConfig",
+    "LogConfig",
+    "MotorConfig",
+    "RobotConfig",
+    "WheelConfig",
+    "load_robot",
+    "parse_robot",
+]
+
+#: Accelerometer / gyro axes.
+AXES = ("x", "y", "z")
+#: Motor input kinds and their units.
+INPUT_UNITS = {"voltage": "V", "current": "A", "effort": "N*m"}
+#: Standard gravity [m/s²].
+STANDARD_GRAVITY = 9.80665
+#: Accelerometer low-pass cutoff of the thesis [rad/s] (Sec. 3.6.4).
+ACCEL_CUTOFF = 50.0
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+# --------------------------------------------------------------------------- helpers
+def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise RobotConfigError(
+                f"ROBOT.toml: unknown key {key!r} in [{where}]; "
+                f"allowed: {', '.join(sorted(allowed))}"
+            )
+
+
+def _table(d: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
+    value = d.get(key, {})
+    if not isinstance(value, Mapping):
+        raise RobotConfigError(f"ROBOT.toml: [{where}] must be a table, got {value!r}")
+    return dict(value)
+
+
+def _number(
+    t: Mapping[str, Any],
+    key: str,
+    where: str,
+    lo: float,
+    hi: float,
+    default: float | None = None,
+    *,
+    lo_open: bool = False,
+    required: bool = False,
+) -> float | None:
+    """Read a float in [lo, hi] (or (lo, hi] with ``lo_open``)."""
+    name = f"{where}.{key}"
+    if key not in t:
+        if required:
+            raise RobotConfigError(f"ROBOT.toml: {name} is required")
+        return default
+    v = t[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise RobotConfigError(f"ROBOT.toml: {name} must be a number, got {v!r}")
+    v = float(v)
+    bracket = "(" if lo_open else "["
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        raise RobotConfigError(f"ROBOT.toml: {name} = {v!r} is out of range {bracket}{lo}, {hi}]")
+    return v
+
+
+def _choice(t: Mapping[str, Any], key: str, where: str, choices: tuple[Any, ...], default: Any):
+    name = f"{where}.{key}"
+    if key not in t:
+        return default
+    v = t[key]
+    # bool is an int: reject `sign = true`
+    if isinstance(v, bool) and not any(isinstance(c, bool) for c in choices):
+        raise RobotConfigError(f"ROBOT.toml: {name} = {v!r}; allowed: {choices}")
+    if v not in choices:
+        raise RobotConfigError(
+            f"ROBOT.toml: {name} = {v!r}; allowed: {', '.join(repr(c) for c in choices)}"
+        )
+    return v
+
+
+def _string(t: Mapping[str, Any], key: str, where: str, default: str) -> str:
+    v = t.get(key, default)
+    if not isinstance(v, str) or not v:
+        raise RobotConfigError(f"ROBOT.toml: {where}.{key} must be a non-empty string, got {v!r}")
+    return v
+
+
+def _bool(t: Mapping[str, Any], key: str, where: str, default: bool) -> bool:
+    v = t.get(key, default)
+    if not isinstance(v, bool):
+        raise RobotConfigError(f"ROBOT.toml: {where}.{key} must be true or false, got {v!r}")
+    return v
+
+
+def _wrap(t: Mapping[str, Any], key: str, where: str, lo: float, hi: float) -> str | float:
+    """``"auto"`` | ``"none"`` | a positive period."""
+    v = t.get(key, "auto")
+    if isinstance(v, str):
+        if v not in ("auto", "none"):
+            raise RobotConfigError(
+                f"ROBOT.toml: {where}.{key} = {v!r}; allowed: 'auto', 'none' or a number "
+                f"in ({lo}, {hi}]"
+            )
+        return v
+    out = _number(t, key, where, lo, hi, lo_open=True)
+    assert out is not None
+    return out
+
+
+# --------------------------------------------------------------------------- tables
+@dataclass(frozen=True)
+class LogConfig:
+    """``[log]``: how stamps are read.
+
+    Attributes
+    ----------
+    time_column : str
+        Name of the time column of every CSV file [s]. Default ``"time"``.
+    stamp : {"header", "receive"}
+        Bags: stamp a JointState/Imu sample by its ``header.stamp`` (default) or by the
+        bag's receive time. Float64 topics have no header and always use receive time.
+        A stream whose header stamps are all zero falls back to receive time (noted).
+    gap_periods : float
+        An interval longer than ``gap_periods`` x the stream's median period is a gap,
+        reported with its start and end. (1, 1e6], default 3.
+    """
+
+    time_column: str = "time"
+    stamp: str = "header"
+    gap_periods: float = 3.0
+
+
+@dataclass(frozen=True)
+class WheelConfig:
+    """One ``[[wheels]]`` entry. Units of each signal in the module docstring.
+
+    Attributes
+    ----------
+    name : str
+        Wheel name, ``[A-Za-z0-9_-]+``, unique.
+    sign : int
+        +1 or -1; multiplies the angle, the speed and the motor input (a mirrored motor).
+    speed_source : {"auto", "velocity", "position", "counts"}
+        Where ω comes from. ``auto``: logged velocity, else position, else counts.
+    velocity_unit : {"rad/s", "m/s"}
+        Unit of the velocity column/field; m/s is rim speed, divided by the wheel radius.
+    position_wrap : "auto" | "none" | float
+        Wrap period of the logged angle [rad]; auto detects a ±π or [0, 2π) wrap.
+    counts_wrap : "auto" | "none" | float
+        Modulus of the encoder counter [counts]; auto detects 16- and 32-bit wraps.
+    position_column, counts_column, velocity_column, voltage_column, current_column,
+    effort_column : str
+        CSV column names (default ``<name>.<signal>``).
+    joint_topic : str
+        JointState topic (bags), default ``/joint_states``.
+    joint : str
+        Joint name inside JointState.name, default the wheel name.
+    voltage_topic, current_topic : str
+        std_msgs/msg/Float64 topics [V], [A]; default ``/<name>/voltage``, ``/<name>/current``.
+    """
+
+    name: str
+    sign: int = 1
+    speed_source: str = "auto"
+    velocity_unit: str = "rad/s"
+    position_wrap: str | float = "auto"
+    counts_wrap: str | float = "auto"
+    position_column: str = ""
+    counts_column: str = ""
+    velocity_column: str = ""
+    voltage_column: str = ""
+    current_column: str = ""
+    effort_column: str = ""
+    joint_topic: str = "/joint_states"
+    joint: str = ""
+    voltage_topic: str = ""
+    current_topic: str = ""
+
+    def column(self, signal: str) -> str:
+        """CSV column of ``signal`` ("position", "counts", "velocity", "voltage", ...)."""
+        return str(getattr(self, f"{signal}_column"))
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """``[imu]``.
+
+    Attributes
+    ----------
+    forward_axis : {"x", "y", "z"}
+        Accelerometer axis pointing forward. Default ``"x"`` (REP-103 body frame).
+    forward_sign : int
+        +1 or -1: forward acceleration = forward_sign x accel.<forward_axis> [m/s²].
+    gravity_included : bool
+        The accelerometer measures specific force (REP-145: +9.81 m/s² up at rest).
+        Default true. Used for a plausibility check of the up axis.
+    topic : str
+        sensor_msgs/msg/Imu topic (bags). Default ``/imu/data``.
+    columns : dict
+        CSV column of each of ``accel.x, accel.y, accel.z`` [m/s²] and ``gyro.x, gyro.y,
+        gyro.z`` [rad/s]; defaults are the names themselves. Only the forward axis is
+        required; the others are read when present.
+    columns_explicit : frozenset
+        Which columns were set in ROBOT.toml (those must exist in the CSV).
+    """
+
+    forward_axis: str = "x"
+    forward_sign: int = 1
+    gravity_included: bool = True
+    topic: str = "/imu/data"
+    columns: Mapping[str, str] = field(default_factory=dict)
+    columns_explicit: frozenset[str] = frozenset()
+
+    @property
+    def forward_signal(self) -> str:
+        """Name of the forward accelerometer signal, e.g. ``"accel.x"``."""
+        return f"accel.{self.forward_axis}"
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """``[calibration]``.
+
+    Attributes
+    ----------
+    stationary_window : float
+        Length of the stationary window at the start of the log whose mean is the
+        accelerometer bias [s], [0, 60]. Default 0.5 (thesis Sec. 3.6.4). 0 = no bias.
+    """
+
+    stationary_window: float = 0.5
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """``[motor]``: which input the log gives and, optionally, the wheel/motor model.
+
+    Attributes
+    ----------
+    input : {"voltage", "current", "effort"}
+        The motor input in the log: V, A or N·m.
+    input_alignment : {"previous", "sample"}
+        Which logged input a timeline step gets: the one logged at the previous step (a
+        command applied over the interval ending at this step; default) or at this step
+        (a measured current or effort).
+    inertia : float or None
+        J [kg·m²] at the wheel. None = no model (the input is still read).
+    damping : float
+        B [N·m·s/rad] at the wheel. Default 0.
+    torque_per_volt : float or None
+        [N·m/V] at the wheel (voltage input).
+    torque_constant : float or None
+        K_t [N·m/A] of the motor.
+    resistance : float or None
+        R_m [Ω] of the motor winding (voltage input).
+    gear_ratio : float
+        N, motor revolutions per wheel revolution. Default 1.
+    """
+
+    input: str = "voltage"
+    input_alignment: str = "previous"
+    inertia: float | None = None
+    damping: float = 0.0
+    torque_per_volt: float | None = None
+    torque_constant: float | None = None
+    resistance: float | None = None
+    gear_ratio: float = 1.0
+
+    @property
+    def input_unit(self) -> str:
+        """Unit of the input: "V", "A" or "N*m"."""
+        return INPUT_UNITS[self.input]
+
+    @property
+    def has_model(self) -> bool:
+        """True when J (and therefore a gain) is given."""
+        return self.inertia is not None
+
+    @property
+    def input_gain(self) -> float | None:
+        """G [N·m per unit of input, at the wheel]; None without a model.
+
+        voltage: ``torque_per_volt`` or K_t·N/R_m (stall torque per volt; the back-EMF
+        is part of ``damping``); current: K_t·N; effort: 1.
+        """
+        if not self.has_model:
+            return None
+        if self.input == "effort":
+            return 1.0
+        if self.input == "current":
+            assert self.torque_constant is not None
+            return self.torque_constant * self.gear_ratio
+        if self.torque_per_volt is not None:
+            return self.torque_per_volt
+        assert self.torque_constant is not None and self.resistance is not None
+        return self.torque_constant * self.gear_ratio / self.resistance
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """A validated ROBOT.toml. Build with :func:`load_robot` or :func:`parse_robot`.
+
+    Attributes
+    ----------
+    wheel_radius : float
+        r [m].
+    wheels : tuple of WheelConfig
+        The wheels, in file order.
+    imu : ImuConfig
+    calibration : CalibrationConfig
+    log : LogConfig
+    motor : MotorConfig or None
+        None: no input is read and the estimator runs without a model.
+    estimator : dict
+        ``[estimator]`` verbatim (subtables filter, accel, detector).
+    counts_per_rev : float or None
+        Encoder counts per wheel revolution.
+    max_wheel_speed : float
+        [rad/s]: faster angle jumps are encoder resets.
+    name : str
+    source : str
+        Where the config came from (path or "<dict>").
+    """
+
+    wheel_radius: float
+    wheels: tuple[WheelConfig, ...]
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    motor: MotorConfig | None = None
+    estimator: Mapping[str, Any] = field(default_factory=dict)
+    counts_per_rev: float | None = None
+    max_wheel_speed: float = 100.0
+    name: str = ""
+    source: str = "<dict>"
+
+    @property
+    def wheel_names(self) -> tuple[str, ...]:
+        """Wheel names in file order."""
+        return tuple(w.name for w in self.wheels)
+
+    def wheel(self, name: str) -> WheelConfig:
+        """The wheel called ``name`` (KeyError listing the wheels otherwise)."""
+        for w in self.wheels:
+            if w.name == name:
+                return w
+        raise KeyError(f"no wheel {name!r}; wheels: {', '.join(self.wheel_names)}")
+
+    def estimator_config(self) -> dict[str, Any]:
+        """The native estimator's configuration as a dict (see :meth:`estimator_config_json`)."""
+        cfg: dict[str, Any] = {"wheel_radius": self.wheel_radius}
+        if self.motor is not None and self.motor.has_model:
+            cfg["model"] = {
+                "inertia": self.motor.inertia,
+                "damping": self.motor.damping,
+                "input_gain": self.motor.input_gain,
+            }
+        else:
+            cfg["model"] = None
+        est = self.estimator
+        if "filter" in est:
+            cfg["filter"] = dict(est["filter"])
+        accel = {"bias_window": self.calibration.stationary_window, "cutoff": ACCEL_CUTOFF}
+        accel.update(est.get("accel", {}))
+        cfg["accel"] = accel
+        if "detector" in est:
+            cfg["detector"] = dict(est["detector"])
+        return cfg
+
+    def estimator_config_json(self) -> str:
+        """JSON for the native estimator.
+
+        Returns
+        -------
+        str
+            ``{"wheel_radius": r [m], "model": {"inertia": J [kg m^2], "damping": B
+            [N m s/rad], "input_gain": G [N m per unit of input]} | null, "filter": {...},
+            "accel": {"bias_window": [s], "cutoff": [rad/s], ...}, "detector": {...}}``;
+            ``filter``/``detector`` only when ROBOT.toml has them. Keys are sorted.
+        """
+        return json.dumps(self.estimator_config(), sort_keys=True)
+
+
+# --------------------------------------------------------------------------- parsing
+_TOP = ("robot", "log", "wheels", "imu", "calibration", "motor", "estimator")
+_ROBOT = ("name", "wheel_radius", "counts_per_rev", "max_wheel_speed")
+_LOG = ("time_column", "stamp", "gap_periods")
+_SIGNALS = ("position", "counts", "velocity", "voltage", "current", "effort")
+_WHEEL = (
+    "name",
+    "sign",
+    "speed_source",
+    "velocity_unit",
+    "position_wrap",
+    "counts_wrap",
+    *(f"{s}_column" for s in _SIGNALS),
+    "joint_topic",
+    "joint",
+    "voltage_topic",
+    "current_topic",
+)
+_IMU_SIGNALS = tuple(f"{k}.{a}" for k in ("accel", "gyro") for a in AXES)
+_IMU = (
+    "forward_axis",
+    "forward_sign",
+    "gravity_included",
+    "topic",
+    *(s.replace(".", "_") + "_column" for s in _IMU_SIGNALS),
+)
+_CALIBRATION = ("stationary_window",)
+_MOTOR = (
+    "input",
+    "input_alignment",
+    "inertia",
+    "damping",
+    "torque_per_volt",
+    "torque_constant",
+    "resistance",
+    "gear_ratio",
+)
+_ESTIMATOR = ("filter", "accel", "detector")
+
+
+def _parse_wheel(t: Mapping[str, Any], where: str) -> WheelConfig:
+    _check_keys(t, _WHEEL, where)
+    if "name" not in t:
+        raise RobotConfigError(f"ROBOT.toml: {where}.name is required")
+    name = t["name"]
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise RobotConfigError(
+            f"ROBOT.toml: {where}.name = {name!r}; must match [A-Za-z0-9_-]+"
+        )
+    cols = {f"{s}_column": _string(t, f"{s}_column", where, f"{name}.{s}") for s in _SIGNALS}
+    return WheelConfig(
+        name=name,
+        sign=int(_choice(t, "sign", where, (1, -1), 1)),
+        speed_source=_choice(
+            t, "speed_source", where, ("auto", "velocity", "position", "counts"), "auto"
+        ),
+        velocity_unit=_choice(t, "velocity_unit", where, ("rad/s", "m/s"), "rad/s"),
+        position_wrap=_wrap(t, "position_wrap", where, 0.0, 1e6),
+        counts_wrap=_wrap(t, "counts_wrap", where, 0.0, 2.0**64),
+        joint_topic=_string(t, "joint_topic", where, "/joint_states"),
+        joint=_string(t, "joint", where, name),
+        voltage_topic=_string(t, "voltage_topic", where, f"/{name}/voltage"),
+        current_topic=_string(t, "current_topic", where, f"/{name}/current"),
+        **cols,
+    )
+
+
+def _parse_imu(t: Mapping[str, Any]) -> ImuConfig:
+    _check_keys(t, _IMU, "imu")
+    columns = {}
+    explicit = set()
+    for s in _IMU_SIGNALS:
+        key = s.replace(".", "_") + "_column"
+        columns[s] = _string(t, key, "imu", s)
+        if key in t:
+            explicit.add(s)
+    return ImuConfig(
+        forward_axis=_choice(t, "forward_axis", "imu", AXES, "x"),
+        forward_sign=int(_choice(t, "forward_sign", "imu", (1, -1), 1)),
+        gravity_included=_bool(t, "gravity_included", "imu", True),
+        topic=_string(t, "topic", "imu", "/imu/data"),
+        columns=columns,
+        columns_explicit=frozenset(explicit),
+    )
+
+
+def _parse_motor(t: Mapping[str, Any]) -> MotorConfig:
+    _check_keys(t, _MOTOR, "motor")
+    if "input" not in t:
+        raise RobotConfigError(
+            "ROBOT.toml: motor.input is required in [motor]; allowed: 'voltage', 'current', "
+            "'effort'"
+        )
+    kind = _choice(t, "input", "motor", tuple(INPUT_UNITS), "voltage")
+    m = MotorConfig(
+        input=kind,
+        input_alignment=_choice(t, "input_alignment", "motor", ("previous", "sample"),
+                                "previous"),
+        inertia=_number(t, "inertia", "motor", 0.0, 1e4, lo_open=True),
+        damping=_number(t, "damping", "motor", 0.0, 1e4, 0.0),  # type: ignore[arg-type]
+        torque_per_volt=_number(t, "torque_per_volt", "motor", 0.0, 1e4, lo_open=True),
+        torque_constant=_number(t, "torque_constant", "motor", 0.0, 100.0, lo_open=True),
+        resistance=_number(t, "resistance", "motor", 0.0, 1e4, lo_open=True),
+        gear_ratio=_number(t, "gear_ratio", "motor", 0.0, 1e5, 1.0, lo_open=True),  # type: ignore[arg-type]
+    )
+    # Keys that do not apply to this input are an error, not silently ignored.
+    not_for = {
+        "current": ("torque_per_volt", "resistance"),
+        "effort": ("torque_per_volt", "torque_constant", "resistance", "gear_ratio"),
+        "voltage": (),
+    }[kind]
+    for key in not_for:
+        if key in t:
+            raise RobotConfigError(
+                f"ROBOT.toml: motor.{key} does not apply to motor.input = {kind!r}"
+            )
+    model_keys = [k for k in ("damping", "torque_per_volt", "torque_constant", "resistance")
+                  if k in t]
+    if m.inertia is None:
+        if model_keys:
+            raise RobotConfigError(
+                "ROBOT.toml: motor.inertia is required when "
+                f"{', '.join('motor.' + k for k in model_keys)} is given (the model needs J)"
+            )
+        return m
+    if kind == "voltage":
+        by_kt = m.torque_constant is not None or m.resistance is not None
+        if m.torque_per_volt is not None and by_kt:
+            raise RobotConfigError(
+                "ROBOT.toml: give either motor.torque_per_volt or (motor.torque_constant, "
+                "motor.resistance, motor.gear_ratio), not both"
+            )
+        if m.torque_per_volt is None and (m.torque_constant is None or m.resistance is None):
+            raise RobotConfigError(
+                "ROBOT.toml: a voltage-input model needs motor.torque_per_volt or both "
+                "motor.torque_constant and motor.resistance"
+            )
+    elif kind == "current" and m.torque_constant is None:
+        raise RobotConfigError(
+            "ROBOT.toml: a current-input model needs motor.torque_constant (and gear_ratio)"
+        )
+    return m
+
+
+def _parse_estimator(t: Mapping[str, Any], stationary_window: float) -> dict[str, Any]:
+    _check_keys(t, _ESTIMATOR, "estimator")
+    out: dict[str, Any] = {}
+    for key in _ESTIMATOR:
+        if key in t:
+            sub = t[key]
+            if not isinstance(sub, Mapping):
+                raise RobotConfigError(f"ROBOT.toml: [estimator.{key}] must be a table")
+            out[key] = dict(sub)
+    bw = out.get("accel", {}).get("bias_window")
+    if bw is not None and bw != stationary_window:
+        raise RobotConfigError(
+            f"ROBOT.toml: estimator.accel.bias_window = {bw!r} contradicts "
+            f"calibration.stationary_window = {stationary_window!r}; set only the latter"
+        )
+    return out
+
+
+def parse_robot(data: Mapping[str, Any], source: str = "<dict>") -> RobotConfig:
+    """Validate a parsed ROBOT.toml.
+
+    Parameters
+    ----------
+    data : mapping
+        The TOML document as a dict.
+    source : str
+        Shown in messages (a path).
+
+    Returns
+    -------
+    RobotConfig
+
+    Raises
+    ------
+    RobotConfigError
+        Unknown key (named, with the allowed keys), value out of range (field and
+        range named), missing required field, inconsistent motor model.
+    """
+    _check_keys(data, _TOP, "top level")
+    robot = _table(data, "robot", "robot")
+    _check_keys(robot, _ROBOT, "robot")
+    r = _number(robot, "wheel_radius", "robot", 0.0, 10.0, lo_open=True, required=True)
+    cpr = _number(robot, "counts_per_rev", "robot", 0.0, 1e9, lo_open=True)
+    vmax = _number(robot, "max_wheel_speed", "robot", 0.0, 1e5, 100.0, lo_open=True)
+    name = robot.get("name", "")
+    if not isinstance(name, str):
+        raise RobotConfigError(f"ROBOT.toml: robot.name must be a string, got {name!r}")
+
+    log_t = _table(data, "log", "log")
+    _check_keys(log_t, _LOG, "log")
+    log = LogConfig(
+        time_column=_string(log_t, "time_column", "log", "time"),
+        stamp=_choice(log_t, "stamp", "log", ("header", "receive"), "header"),
+        gap_periods=_number(log_t, "gap_periods", "log", 1.0, 1e6, 3.0, lo_open=True),  # type: ignore[arg-type]
+    )
+
+    wheels_t = data.get("wheels")
+    if wheels_t is None:
+        raise RobotConfigError("ROBOT.toml: at least one [[wheels]] table is required")
+    if not isinstance(wheels_t, list) or not all(isinstance(w, Mapping) for w in wheels_t):
+        raise RobotConfigError("ROBOT.toml: wheels must be an array of tables ([[wheels]])")
+    if not wheels_t:
+        raise RobotConfigError("ROBOT.toml: at least one [[wheels]] table is required")
+    wheels = tuple(_parse_wheel(w, f"wheels[{i}]") for i, w in enumerate(wheels_t))
+    names = [w.name for w in wheels]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise RobotConfigError(f"ROBOT.toml: wheels[].name must be unique; repeated: {dup}")
+    for i, w in enumerate(wheels):
+        if w.speed_source == "counts" and cpr is None:
+            raise RobotConfigError(
+                f"ROBOT.toml: wheels[{i}].speed_source = 'counts' needs robot.counts_per_rev"
+            )
+
+    imu = _parse_imu(_table(data, "imu", "imu"))
+    cal_t = _table(data, "calibration", "calibration")
+    _check_keys(cal_t, _CALIBRATION, "calibration")
+    cal = CalibrationConfig(
+        stationary_window=_number(cal_t, "stationary_window", "calibration", 0.0, 60.0, 0.5)  # type: ignore[arg-type]
+    )
+    motor = _parse_motor(_table(data, "motor", "motor")) if "motor" in data else None
+    est = _parse_estimator(_table(data, "estimator", "estimator"), cal.stationary_window)
+    return RobotConfig(
+        wheel_radius=r,  # type: ignore[arg-type]
+        wheels=wheels,
+        imu=imu,
+        calibration=cal,
+        log=log,
+        motor=motor,
+        estimator=est,
+        counts_per_rev=cpr,
+        max_wheel_speed=vmax,  # type: ignore[arg-type]
+        name=name,
+        source=source,
+    )
+
+
+def load_robot(path: str | Path) -> RobotConfig:
+    """Load and validate a ROBOT.toml file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    RobotConfig
+
+    Raises
+    ------
+    RobotConfigError
+        File missing, TOML syntax error, or any validation error (see :func:`parse_robot`).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise RobotConfigError(f"cannot read robot config {str(p)!r}: {err.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise RobotConfigError(f"{p}: TOML syntax error: {err}") from None
+    try:
+        return parse_robot(data, source=str(p))
+    except RobotConfigError as err:
+        raise RobotConfigError(f"{p}: {str(err).removeprefix('ROBOT.toml: ')}") from None

@@ -1,0 +1,392 @@
+"""Write analysis results, and write simulated runs as a robot would log them.
+
+Results (:func:`write_results`), in ``out_dir``:
+
+* ``estimates_<wheel>.csv`` and ``estimates_<wheel>.parquet``: one row per timeline
+  step, ``time`` [s] then the estimate columns (``omega_hat``, ``v_over_r``,
+  ``alpha`` [rad/s], ``alpha_dot`` [rad/s²], ``state``, ``flags``, and any others
+  given). Parquet keeps the units in the field metadata.
+* ``events.json``: ``{"time_origin_ns": int, "units": {...}, "wheels": {<wheel>:
+  [{"start": s, "end": s, "peak_alpha": rad/s, "pure_slip": bool}, ...]}}``.
+* ``traction.mcap``: ``traction_msgs/msg/WheelSlip`` messages on
+  ``/traction/<wheel>/slip``, stamped ``time_origin_ns + t``, with the message
+  definition embedded (ros2msg), so Foxglove and PlotJuggler decode it without the
+  package and show it next to the original bag on the same clock.
+
+Simulated runs (:func:`write_sim_log_csv`, :func:`write_sim_log_bag`): a run is a
+dict of 1-D arrays at the controller rate: ``time`` [s], ``accel.x`` [m/s²,
+measured, forward, gravity included], per wheel ``<w>.position`` [rad],
+``<w>.counts``, ``<w>.voltage`` [V] (optionally ``<w>.velocity`` [rad/s],
+``<w>.current`` [A], ``<w>.effort`` [N·m]); keys starting with ``truth.`` or ``est.``
+are ignored. They are written in the robot's frame conventions (column names,
+topics, joint names, signs, forward axis from ROBOT.toml), so reading them back
+through the same ROBOT.toml gives the run's values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _cdr
+from .robot import STANDARD_GRAVITY, RobotConfig
+
+__all__ = [
+    "REQUIRED_ESTIMATES",
+    "Event",
+    "write_results",
+    "write_sim_log_bag",
+    "write_sim_log_csv",
+]
+
+#: Columns every wheel's estimates must have (they fill the MCAP message).
+REQUIRED_ESTIMATES = ("omega_hat", "v_over_r", "alpha", "alpha_dot", "state", "flags")
+UNITS = {
+    "time": "s",
+    "omega_hat": "rad/s",
+    "omega_meas": "rad/s",
+    "v_over_r": "rad/s",
+    "alpha": "rad/s",
+    "alpha_dot": "rad/s^2",
+    "state": "",
+    "flags": "",
+}
+_SIGNALS = ("position", "counts", "velocity", "voltage", "current", "effort")
+
+
+def _csv_options():
+    """Unquoted header and values (column names and numbers need no quotes)."""
+    import pyarrow.csv as pacsv
+
+    try:
+        return pacsv.WriteOptions(quoting_style="none", quoting_header="none")
+    except TypeError:  # pyarrow < 20 has no quoting_header: names are quoted (still valid)
+        return pacsv.WriteOptions(quoting_style="none")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One traction-loss interval of one wheel.
+
+    Attributes
+    ----------
+    start, end : float
+        [s] since the results' time origin.
+    peak_alpha : float
+        Largest |α| in the interval, signed [rad/s].
+    pure_slip : bool
+        The interval reached pure slip (α ≈ ω, v/r ≈ 0).
+    """
+
+    start: float
+    end: float
+    peak_alpha: float
+    pure_slip: bool
+
+
+def _event_dict(e: Event | Mapping[str, Any]) -> dict[str, Any]:
+    d = asdict(e) if isinstance(e, Event) else dict(e)
+    missing = {"start", "end", "peak_alpha", "pure_slip"} - set(d)
+    if missing:
+        raise ValueError(f"event {d!r} lacks {sorted(missing)}")
+    return {"start": float(d["start"]), "end": float(d["end"]),
+            "peak_alpha": float(d["peak_alpha"]), "pure_slip": bool(d["pure_slip"])}
+
+
+def write_results(
+    out_dir: str | Path,
+    t: np.ndarray,
+    estimates: Mapping[str, Mapping[str, np.ndarray]],
+    *,
+    events: Mapping[str, Sequence[Event | Mapping[str, Any]]] | None = None,
+    time_origin_ns: int = 0,
+    frame_id: str = "base_link",
+    topic_prefix: str = "/traction",
+) -> dict[str, Path]:
+    """Write per-wheel estimates (CSV, Parquet), events.json and an MCAP of WheelSlip.
+
+    Parameters
+    ----------
+    out_dir : path
+        Created if missing.
+    t : ndarray, shape (n,)
+        Timeline [s] since ``time_origin_ns``.
+    estimates : mapping wheel -> mapping column -> ndarray, shape (n,)
+        Must contain :data:`REQUIRED_ESTIMATES`; other columns go to CSV/Parquet only.
+    events : mapping wheel -> sequence of Event (or dicts with the same keys), optional
+        Traction-loss intervals; a wheel without events gets an empty list.
+    time_origin_ns : int
+        Absolute time of t = 0 [ns] (``LogData.time_origin_ns``).
+    frame_id : str
+        header.frame_id of the MCAP messages.
+    topic_prefix : str
+        MCAP topics are ``<topic_prefix>/<wheel>/slip``.
+
+    Returns
+    -------
+    dict of str to Path
+        ``"csv:<wheel>"``, ``"parquet:<wheel>"``, ``"events"``, ``"mcap"``.
+
+    Raises
+    ------
+    ValueError
+        A required column missing, a length mismatch, non-finite t.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = np.asarray(t, dtype=np.float64)
+    if not np.isfinite(t).all():
+        raise ValueError("t must be finite")
+    n = len(t)
+    for wheel, est in estimates.items():
+        missing = [c for c in REQUIRED_ESTIMATES if c not in est]
+        if missing:
+            raise ValueError(f"estimates for wheel {wheel!r} lack {missing}")
+        bad = [c for c, v in est.items() if np.shape(v) != (n,)]
+        if bad:
+            raise ValueError(
+                f"estimates for wheel {wheel!r}: columns {bad} are not of shape ({n},)"
+            )
+    if events is not None:
+        unknown = set(events) - set(estimates)
+        if unknown:
+            raise ValueError(f"events for unknown wheel(s) {sorted(unknown)}")
+
+    paths: dict[str, Path] = {}
+    for wheel, est in estimates.items():
+        cols: dict[str, Any] = {"time": pa.array(t)}
+        fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
+        for c, v in est.items():
+            v = np.asarray(v)
+            if c == "state":
+                arr = pa.array(v.astype(np.uint8))
+            elif c == "flags":
+                arr = pa.array(v.astype(np.uint32))
+            else:
+                arr = pa.array(v.astype(np.float64) if v.dtype.kind != "b" else v)
+            cols[c] = arr
+            fields.append(pa.field(c, arr.type, metadata={"unit": UNITS.get(c, "")}))
+        table = pa.Table.from_arrays(list(cols.values()), schema=pa.schema(
+            fields, metadata={"time_origin_ns": str(time_origin_ns), "wheel": wheel}))
+        p_csv = out / f"estimates_{wheel}.csv"
+        pacsv.write_csv(table, p_csv, _csv_options())
+        p_pq = out / f"estimates_{wheel}.parquet"
+        pq.write_table(table, p_pq)
+        paths[f"csv:{wheel}"] = p_csv
+        paths[f"parquet:{wheel}"] = p_pq
+
+    ev = {w: [_event_dict(e) for e in (events or {}).get(w, [])] for w in estimates}
+    p_ev = out / "events.json"
+    p_ev.write_text(json.dumps({
+        "time_origin_ns": int(time_origin_ns),
+        "units": {"start": "s", "end": "s", "peak_alpha": "rad/s"},
+        "wheels": ev,
+    }, indent=2) + "\n")
+    paths["events"] = p_ev
+
+    stamp_ns = int(time_origin_ns) + np.round(t * 1e9).astype(np.int64)
+    if n and stamp_ns.min() < 0:
+        raise ValueError("time_origin_ns + t must be >= 0 for MCAP log times")
+    p_mcap = out / "traction.mcap"
+    with p_mcap.open("wb") as f:
+        w = McapWriter(f, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="traction")
+        schema = w.register_schema(_cdr.WHEEL_SLIP_TYPE, "ros2msg",
+                                   _cdr.WHEEL_SLIP_MSGDEF.encode())
+        msgs: list[tuple[int, int, int, bytes]] = []
+        for k, (wheel, est) in enumerate(estimates.items()):
+            ch = w.register_channel(f"{topic_prefix}/{wheel}/slip", "cdr", schema)
+            vals = {c: np.asarray(est[c]) for c in REQUIRED_ESTIMATES}
+            raws = _cdr.encode_wheel_slip(stamp_ns, wheel, vals, frame_id=frame_id)
+            msgs += [(int(s), k, ch, r) for s, r in zip(stamp_ns, raws, strict=True)]
+        msgs.sort(key=lambda m: (m[0], m[1]))
+        seq: dict[int, int] = {}
+        for s, _k, ch, r in msgs:
+            seq[ch] = seq.get(ch, -1) + 1
+            w.add_message(ch, log_time=s, data=r, publish_time=s, sequence=seq[ch])
+        w.add_metadata("traction", {"time_origin_ns": str(time_origin_ns),
+                                    "wheels": ",".join(estimates)})
+        w.finish()
+    paths["mcap"] = p_mcap
+    return paths
+
+
+# --------------------------------------------------------------------------- sim logs
+def _check_run(run: Mapping[str, np.ndarray], robot: RobotConfig) -> tuple[np.ndarray, int]:
+    allowed = {"time", "accel.x"} | {f"{w}.{s}" for w in robot.wheel_names for s in _SIGNALS}
+    unknown = [k for k in run if k not in allowed and not k.startswith(("truth.", "est."))]
+    if unknown:
+        raise ValueError(f"run has unknown keys {unknown}; allowed: time, accel.x, "
+                         f"<wheel>.<{'|'.join(_SIGNALS)}> for wheels {list(robot.wheel_names)}, "
+                         "truth.*, est.*")
+    for k in ("time", "accel.x"):
+        if k not in run:
+            raise ValueError(f"run lacks {k!r}")
+    t = np.asarray(run["time"], dtype=np.float64)
+    n = len(t)
+    for k, v in run.items():
+        if not k.startswith(("truth.", "est.")) and np.shape(v) != (n,):
+            raise ValueError(f"run[{k!r}] has shape {np.shape(v)}, expected ({n},)")
+    for w in robot.wheel_names:
+        if not any(f"{w}.{s}" in run for s in ("position", "counts", "velocity")):
+            raise ValueError(f"run has no position, counts or velocity for wheel {w!r}")
+    return t, n
+
+
+def write_sim_log_csv(path: str | Path, run: Mapping[str, np.ndarray], robot: RobotConfig) -> Path:
+    """Write a simulated run as the CSV a robot would log (ROBOT.toml's column names).
+
+    Parameters
+    ----------
+    path : path
+        The CSV file.
+    run : mapping of str to ndarray
+        See the module docstring.
+    robot : RobotConfig
+        Column names, signs (raw = value x sign), velocity unit, forward axis and sign.
+
+    Returns
+    -------
+    Path
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    t, _ = _check_run(run, robot)
+    cols: dict[str, Any] = {robot.log.time_column: t}
+    for w in robot.wheels:
+        for s in _SIGNALS:
+            key = f"{w.name}.{s}"
+            if key not in run:
+                continue
+            v = np.asarray(run[key])
+            if s == "counts":
+                cols[w.column(s)] = (np.round(v).astype(np.int64) * w.sign).astype(np.int64)
+                continue
+            v = v.astype(np.float64) * w.sign
+            if s == "velocity" and w.velocity_unit == "m/s":
+                v = v * robot.wheel_radius
+            cols[w.column(s)] = v
+    imu = robot.imu
+    cols[imu.columns[imu.forward_signal]] = (np.asarray(run["accel.x"], dtype=np.float64)
+                                             * imu.forward_sign)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    pacsv.write_csv(pa.table(cols), p, _csv_options())
+    return p
+
+
+def write_sim_log_bag(
+    path: str | Path,
+    run: Mapping[str, np.ndarray],
+    robot: RobotConfig,
+    *,
+    storage: str = "mcap",
+    time_origin_ns: int = 0,
+    frame_id: str = "base_link",
+    imu_frame_id: str = "imu_link",
+) -> Path:
+    """Write a simulated run as the ROS 2 bag a robot would record.
+
+    Topics (names from ROBOT.toml): ``sensor_msgs/msg/JointState`` per joint topic
+    (all its wheels in one message: position [rad]; velocity [rad/s or m/s as
+    configured] and effort [N·m] if the run has them), ``sensor_msgs/msg/Imu``
+    (linear_acceleration: the forward axis carries ``accel.x``, the up axis — z, or
+    x when z is forward — carries +g if ``gravity_included``, the other is 0;
+    angular_velocity 0; no orientation, REP-145 covariance[0] = -1),
+    ``std_msgs/msg/Float64`` voltage/current per wheel if the run has them. Header
+    stamp = bag receive time = ``time_origin_ns + time``. Message definitions are
+    embedded.
+
+    Parameters
+    ----------
+    path : path
+        Bag directory to create (must not exist).
+    run : mapping of str to ndarray
+    robot : RobotConfig
+    storage : {"mcap", "sqlite3"}
+    time_origin_ns : int
+        Absolute time of ``time = 0`` [ns].
+    frame_id, imu_frame_id : str
+
+    Returns
+    -------
+    Path
+        The bag directory.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    t, n = _check_run(run, robot)
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}.get(storage)
+    if plugin is None:
+        raise ValueError(f"storage = {storage!r}; allowed: 'mcap', 'sqlite3'")
+    stamp = int(time_origin_ns) + np.round(t * 1e9).astype(np.int64)
+    if n and stamp.min() < 0:
+        raise ValueError("time_origin_ns + time must be >= 0")
+    streams: list[tuple[str, str, list[bytes]]] = []  # (topic, msgtype, raws)
+
+    by_topic: dict[str, list] = {}
+    for w in robot.wheels:
+        by_topic.setdefault(w.joint_topic, []).append(w)
+    for topic, ws in by_topic.items():
+        fields: dict[str, np.ndarray | None] = {"position": None, "velocity": None, "effort": None}
+        pos = []
+        for w in ws:
+            if f"{w.name}.position" in run:
+                pos.append(np.asarray(run[f"{w.name}.position"], dtype=float) * w.sign)
+            elif f"{w.name}.counts" in run and robot.counts_per_rev:
+                c = np.asarray(run[f"{w.name}.counts"], dtype=float)
+                pos.append(c * 2 * math.pi / robot.counts_per_rev * w.sign)
+            else:
+                pos = []
+                break
+        if pos:
+            fields["position"] = np.stack(pos, axis=1)
+        if all(f"{w.name}.velocity" in run for w in ws):
+            fields["velocity"] = np.stack([
+                np.asarray(run[f"{w.name}.velocity"], dtype=float) * w.sign
+                * (robot.wheel_radius if w.velocity_unit == "m/s" else 1.0) for w in ws], axis=1)
+        if all(f"{w.name}.effort" in run for w in ws):
+            fields["effort"] = np.stack(
+                [np.asarray(run[f"{w.name}.effort"], dtype=float) * w.sign for w in ws], axis=1)
+        raws = _cdr.encode_joint_state(stamp, [w.joint for w in ws], frame_id=frame_id, **fields)
+        streams.append((topic, "sensor_msgs/msg/JointState", raws))
+
+    imu = robot.imu
+    acc = np.zeros((n, 3))
+    fa = "xyz".index(imu.forward_axis)
+    acc[:, fa] = np.asarray(run["accel.x"], dtype=float) * imu.forward_sign
+    if imu.gravity_included:
+        acc[:, 2 if fa != 2 else 0] = STANDARD_GRAVITY
+    streams.append((imu.topic, "sensor_msgs/msg/Imu",
+                    _cdr.encode_imu(stamp, acc, frame_id=imu_frame_id)))
+    for w in robot.wheels:
+        for s, topic in (("voltage", w.voltage_topic), ("current", w.current_topic)):
+            if f"{w.name}.{s}" in run:
+                v = np.asarray(run[f"{w.name}.{s}"], dtype=float) * w.sign
+                streams.append((topic, "std_msgs/msg/Float64", _cdr.encode_float64(v)))
+
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+    p = Path(path)
+    with Writer(p, version=9, storage_plugin=plugin) as writer:
+        conns = [writer.add_connection(topic, mt, typestore=typestore)
+                 for topic, mt, _ in streams]
+        # interleave by time, as a recorder would
+        for k in range(n):
+            s = int(stamp[k])
+            for conn, (_, _, raws) in zip(conns, streams, strict=True):
+                writer.write(conn, s, raws[k])
+    return p
