@@ -29,10 +29,16 @@ F64 = TS.types["std_msgs/msg/Float64"]
 
 
 def joint_state(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=""):
-    h = HDR(stamp=TIME(sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)),
-            frame_id=frame_id)
-    return JS(header=h, name=list(names), position=np.asarray(position, dtype=float),
-              velocity=np.asarray(velocity, dtype=float), effort=np.asarray(effort, dtype=float))
+    h = HDR(
+        stamp=TIME(sec=int(stamp_ns // 10**9), nanosec=int(stamp_ns % 10**9)), frame_id=frame_id
+    )
+    return JS(
+        header=h,
+        name=list(names),
+        position=np.asarray(position, dtype=float),
+        velocity=np.asarray(velocity, dtype=float),
+        effort=np.asarray(effort, dtype=float),
+    )
 
 
 def test_sim_bag_roundtrip_same_arrays(tmp_path, sim_robot, sim_run):
@@ -68,8 +74,9 @@ def test_single_file_bags(tmp_path, sim_robot, sim_run, storage, suffix):
     shutil.copy(files[0], single)
     for path in (bag, single):
         log = read_bag(path, sim_robot)
-        np.testing.assert_allclose(log.wheels["left"].angle.values, sim_run["left.position"],
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            log.wheels["left"].angle.values, sim_run["left.position"], atol=1e-12
+        )
 
 
 def test_truncated_and_corrupt_bags(tmp_path, sim_robot, sim_run):
@@ -106,22 +113,34 @@ def test_truncated_and_corrupt_bags(tmp_path, sim_robot, sim_run):
 
 def test_missing_topic_and_joint(tmp_path, sim_robot, sim_run):
     bag = write_sim_log_bag(tmp_path / "bag", sim_run, sim_robot)
-    r = parse_robot({"robot": {"wheel_radius": 0.05},
-                     "wheels": [{"name": "right", "joint_topic": "/wheels"}]})
+    r = parse_robot(
+        {"robot": {"wheel_radius": 0.05}, "wheels": [{"name": "right", "joint_topic": "/wheels"}]}
+    )
     with pytest.raises(LogError) as e:
         read_bag(bag, r)
     msg = str(e.value)
     assert "missing topic '/wheels'" in msg
     assert "/joint_states (sensor_msgs/msg/JointState)" in msg and "/imu/data" in msg
-    r = parse_robot({"robot": {"wheel_radius": 0.05},
-                     "wheels": [{"name": "right", "joint": "right_wheel_joint"}]})
-    with pytest.raises(LogError, match="missing joint 'right_wheel_joint'.*names in the bag: "
-                                       "left, right"):
+    r = parse_robot(
+        {
+            "robot": {"wheel_radius": 0.05},
+            "wheels": [{"name": "right", "joint": "right_wheel_joint"}],
+        }
+    )
+    with pytest.raises(
+        LogError, match="missing joint 'right_wheel_joint'.*names in the bag: left, right"
+    ):
         read_bag(bag, r)
-    r = parse_robot({"robot": {"wheel_radius": 0.05}, "wheels": [{"name": "right"}],
-                     "imu": {"topic": "/right/voltage"}})
-    with pytest.raises(LogError, match="'/right/voltage' is std_msgs/msg/Float64, expected "
-                                       "sensor_msgs/msg/Imu"):
+    r = parse_robot(
+        {
+            "robot": {"wheel_radius": 0.05},
+            "wheels": [{"name": "right"}],
+            "imu": {"topic": "/right/voltage"},
+        }
+    )
+    with pytest.raises(
+        LogError, match="'/right/voltage' is std_msgs/msg/Float64, expected sensor_msgs/msg/Imu"
+    ):
         read_bag(bag, r)
 
 
@@ -149,28 +168,44 @@ def test_stamps_undecodable_and_absent_fields_counted(tmp_path):
         m = joint_state(s * 10**6, ["right", "left"], position=[0.1 * k, 0.0])
         msgs.append((k * 10**7, bytes(TS.serialize_cdr(m, JS.__msgtype__))))  # received in order
     msgs.append((80 * 10**6, msgs[0][1][:30]))  # truncated message
-    msgs.append((90 * 10**6, bytes(TS.serialize_cdr(joint_state(90 * 10**6, ["right"]),
-                                                    JS.__msgtype__))))  # no position
-    msgs.append((95 * 10**6, bytes(TS.serialize_cdr(joint_state(95 * 10**6, ["left"], [1.0]),
-                                                    JS.__msgtype__))))  # other joint only
-    be = TS.serialize_cdr(joint_state(100 * 10**6, ["right"], [1.0], frame_id="odd"),
-                          JS.__msgtype__, little_endian=False)
+    msgs.append(
+        (90 * 10**6, bytes(TS.serialize_cdr(joint_state(90 * 10**6, ["right"]), JS.__msgtype__)))
+    )  # no position
+    msgs.append(
+        (
+            95 * 10**6,
+            bytes(TS.serialize_cdr(joint_state(95 * 10**6, ["left"], [1.0]), JS.__msgtype__)),
+        )
+    )  # other joint only
+    be = TS.serialize_cdr(
+        joint_state(100 * 10**6, ["right"], [1.0], frame_id="odd"),
+        JS.__msgtype__,
+        little_endian=False,
+    )
     msgs.append((100 * 10**6, bytes(be)))  # big-endian CDR
     log = read_bag(_bag(tmp_path, "b", msgs), parse_robot(ROBOT1))
     rep = log.report.streams["right.angle"]
     assert rep.read == 13  # every message that carries (or may carry) joint 'right'
-    assert rep.rejected == {"undecodable message": 1, "field absent in message": 1,
-                            "duplicate stamp": 1}
+    assert rep.rejected == {
+        "undecodable message": 1,
+        "field absent in message": 1,
+        "duplicate stamp": 1,
+    }
     assert rep.corrected == {"out-of-order (sorted)": 1}
     assert rep.read == rep.used + rep.n_rejected
     a = log.wheels["right"].angle
-    np.testing.assert_allclose(a.t, [0, .01, .015, .02, .03, .04, .05, .06, .07, .1])
-    np.testing.assert_allclose(a.values, [0, .1, .3, .2, .4, .6, .7, .8, .9, 1.0])
+    np.testing.assert_allclose(a.t, [0, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.1])
+    np.testing.assert_allclose(a.values, [0, 0.1, 0.3, 0.2, 0.4, 0.6, 0.7, 0.8, 0.9, 1.0])
 
 
 def test_zero_header_stamps_fall_back_to_receive_time(tmp_path):
-    msgs = [(k * 10_000_000, bytes(TS.serialize_cdr(joint_state(0, ["right"], [0.1 * k]),
-                                                    JS.__msgtype__))) for k in range(10)]
+    msgs = [
+        (
+            k * 10_000_000,
+            bytes(TS.serialize_cdr(joint_state(0, ["right"], [0.1 * k]), JS.__msgtype__)),
+        )
+        for k in range(10)
+    ]
     log = read_bag(_bag(tmp_path, "z", msgs), parse_robot(ROBOT1))
     np.testing.assert_allclose(log.wheels["right"].angle.t, np.arange(10) * 0.01)
     assert any("header stamps are all zero" in n for n in log.report.notes)
@@ -179,9 +214,20 @@ def test_zero_header_stamps_fall_back_to_receive_time(tmp_path):
 def test_velocity_field_and_wrapped_positions(tmp_path):
     n = 300
     th = 3.0 * np.arange(n) * 0.01
-    msgs = [(k * 10**7, bytes(TS.serialize_cdr(
-        joint_state(k * 10**7, ["right"], [(th[k] + np.pi) % (2 * np.pi) - np.pi], [0.15]),
-        JS.__msgtype__))) for k in range(n)]
+    msgs = [
+        (
+            k * 10**7,
+            bytes(
+                TS.serialize_cdr(
+                    joint_state(
+                        k * 10**7, ["right"], [(th[k] + np.pi) % (2 * np.pi) - np.pi], [0.15]
+                    ),
+                    JS.__msgtype__,
+                )
+            ),
+        )
+        for k in range(n)
+    ]
     bag = _bag(tmp_path, "v", msgs, imu_n=n)
     r = dict(ROBOT1, wheels=[{"name": "right", "velocity_unit": "m/s"}])
     log = read_bag(bag, parse_robot(r))
@@ -202,8 +248,9 @@ def test_empty_bag(tmp_path):
         read_bag(path, parse_robot(ROBOT1))
 
 
-names_st = st.lists(st.text("abcdefgh_", min_size=1, max_size=7), min_size=1, max_size=4,
-                    unique=True)
+names_st = st.lists(
+    st.text("abcdefgh_", min_size=1, max_size=7), min_size=1, max_size=4, unique=True
+)
 
 
 @settings(max_examples=30, deadline=None)
@@ -217,8 +264,12 @@ def test_bulk_joint_state_decoder_matches_rosbags(data):
         fl = st.floats(allow_nan=False, allow_infinity=False, width=64)
         arrs = [data.draw(st.sampled_from([0, k])) for _ in range(3)]
         vals = [data.draw(st.lists(fl, min_size=a, max_size=a)) for a in arrs]
-        m = joint_state(data.draw(st.integers(0, 2**40)), names, *vals,
-                        frame_id=data.draw(st.text("xyz/", max_size=9)))
+        m = joint_state(
+            data.draw(st.integers(0, 2**40)),
+            names,
+            *vals,
+            frame_id=data.draw(st.text("xyz/", max_size=9)),
+        )
         le = data.draw(st.booleans())
         msgs.append(bytes(TS.serialize_cdr(m, JS.__msgtype__, little_endian=le)))
         objs.append(m)
@@ -245,11 +296,15 @@ def test_bulk_imu_decoder_matches_rosbags(frames):
     q = TS.types["geometry_msgs/msg/Quaternion"]
     msgs, objs = [], []
     for k, (frame, le) in enumerate(frames):
-        m = imu_t(header=HDR(stamp=TIME(sec=k, nanosec=7), frame_id=frame),
-                  orientation=q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=np.zeros(9),
-                  angular_velocity=v3(x=k, y=2.0, z=3.0), angular_velocity_covariance=np.ones(9),
-                  linear_acceleration=v3(x=-k, y=5.0, z=9.8),
-                  linear_acceleration_covariance=np.ones(9))
+        m = imu_t(
+            header=HDR(stamp=TIME(sec=k, nanosec=7), frame_id=frame),
+            orientation=q(x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.zeros(9),
+            angular_velocity=v3(x=k, y=2.0, z=3.0),
+            angular_velocity_covariance=np.ones(9),
+            linear_acceleration=v3(x=-k, y=5.0, z=9.8),
+            linear_acceleration_covariance=np.ones(9),
+        )
         msgs.append(bytes(TS.serialize_cdr(m, imu_t.__msgtype__, little_endian=le)))
         objs.append(m)
     stamp, acc, gyro, ok = _cdr.decode_imu(msgs)

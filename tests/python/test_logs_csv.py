@@ -14,8 +14,13 @@ from traction.logs import LogError, parse_robot, read_csv, write_sim_log_csv
 def robot(**wheel):
     w = {"name": "w"}
     w.update(wheel)
-    return parse_robot({"robot": {"wheel_radius": 0.1, "counts_per_rev": 1000},
-                        "wheels": [w], "motor": {"input": "voltage"}})
+    return parse_robot(
+        {
+            "robot": {"wheel_radius": 0.1, "counts_per_rev": 1000},
+            "wheels": [w],
+            "motor": {"input": "voltage"},
+        }
+    )
 
 
 def write(path, header, rows):
@@ -48,23 +53,32 @@ def test_read_simple(tmp_path):
 
 
 def test_bad_samples_counted_per_signal(tmp_path):
-    rows = [(0.00, 0.0, 1.0, 0.0),
-            (0.01, "nan", 1.0, 0.0),     # position non-finite
-            (0.02, 0.02, "", 0.0),       # voltage empty
-            (0.03, "inf", "abc", 0.0),   # position inf, voltage text
-            (0.04, 0.04, 1.0, "-inf"),   # accel -inf
-            ("", 0.05, 1.0, 0.0),        # no stamp: every signal of the row
-            (0.06, 0.06, 1.0, 0.0),
-            (0.07, 0.07)]                # short row (truncated last line)
+    rows = [
+        (0.00, 0.0, 1.0, 0.0),
+        (0.01, "nan", 1.0, 0.0),  # position non-finite
+        (0.02, 0.02, "", 0.0),  # voltage empty
+        (0.03, "inf", "abc", 0.0),  # position inf, voltage text
+        (0.04, 0.04, 1.0, "-inf"),  # accel -inf
+        ("", 0.05, 1.0, 0.0),  # no stamp: every signal of the row
+        (0.06, 0.06, 1.0, 0.0),
+        (0.07, 0.07),
+    ]  # short row (truncated last line)
     p = write(tmp_path / "bad.csv", ["time", "w.position", "w.voltage", "accel.x"], rows)
     log = read_csv(p, robot())
     s = log.report.streams
     assert s["w.angle"].rejected == {"non-finite stamp": 1, "non-finite value": 2}
     assert s["w.angle"].used == 5
-    assert s["w.input"].rejected == {"non-finite stamp": 1, "empty field": 1,
-                                     "unparseable text": 1, "short row (truncated line)": 1}
-    assert s["imu.accel.x"].rejected == {"non-finite stamp": 1, "non-finite value": 1,
-                                         "short row (truncated line)": 1}
+    assert s["w.input"].rejected == {
+        "non-finite stamp": 1,
+        "empty field": 1,
+        "unparseable text": 1,
+        "short row (truncated line)": 1,
+    }
+    assert s["imu.accel.x"].rejected == {
+        "non-finite stamp": 1,
+        "non-finite value": 1,
+        "short row (truncated line)": 1,
+    }
     check_accounting(log)
     assert "non-finite value: 2" in log.report.summary()
 
@@ -123,9 +137,13 @@ def test_counter_wrap_and_reset(tmp_path, bits, signed):
         raw = (raw + m // 2) % m - m // 2
     rows = [(f"{a:.2f}", int(c), 1.0, 0.0) for a, c in zip(t, raw, strict=True)]
     p = write(tmp_path / "c.csv", ["time", "w.counts", "w.voltage", "accel.x"], rows)
-    rb = parse_robot({
-        "robot": {"wheel_radius": 0.1, "counts_per_rev": 1000, "max_wheel_speed": 500.0},
-        "wheels": [{"name": "w"}], "motor": {"input": "voltage"}})
+    rb = parse_robot(
+        {
+            "robot": {"wheel_radius": 0.1, "counts_per_rev": 1000, "max_wheel_speed": 500.0},
+            "wheels": [{"name": "w"}],
+            "motor": {"input": "voltage"},
+        }
+    )
     log = read_csv(p, rb)
     ang = log.wheels["w"].angle
     rep = log.report.streams["w.angle"]
@@ -140,8 +158,9 @@ def test_counter_wrap_and_reset(tmp_path, bits, signed):
     np.testing.assert_allclose(d[ok], 40000 * 2 * math.pi / 1000, rtol=1e-8)
     # the angle is continuous across the reset and matches the true motion elsewhere
     scale = 2 * math.pi / 1000
-    np.testing.assert_allclose(ang.values[:400] - ang.values[0],
-                               (true[:400] - true[0]) * scale, atol=1e-9)
+    np.testing.assert_allclose(
+        ang.values[:400] - ang.values[0], (true[:400] - true[0]) * scale, atol=1e-9
+    )
 
 
 def test_missing_column_names_it_and_lists_columns(tmp_path):
@@ -165,8 +184,11 @@ def test_empty_logs(tmp_path):
     write(tmp_path / "hdr.csv", ["time", "w.position", "w.voltage", "accel.x"], [])
     with pytest.raises(LogError, match="empty log.*no data rows"):
         read_csv(tmp_path / "hdr.csv", robot())
-    write(tmp_path / "nan.csv", ["time", "w.position", "w.voltage", "accel.x"],
-          [(0, "nan", 1, 0), (1, "nan", 1, 0)])
+    write(
+        tmp_path / "nan.csv",
+        ["time", "w.position", "w.voltage", "accel.x"],
+        [(0, "nan", 1, 0), (1, "nan", 1, 0)],
+    )
     with pytest.raises(LogError, match=r"empty log: stream 'w.angle'.*non-finite value: 2"):
         read_csv(tmp_path / "nan.csv", robot())
     with pytest.raises(LogError, match="does not exist"):
@@ -177,10 +199,16 @@ def test_several_files_own_time_bases(tmp_path):
     """Wheels at 6.5 Hz in one file, IMU at 100 Hz in another: each keeps its stamps."""
     tw = np.arange(30) / 6.5
     ti = np.arange(450) / 100.0
-    write(tmp_path / "pro.csv", ["time", "w.velocity", "w.voltage"],
-          [(repr(float(a)), 2.0, 1.0) for a in tw])
-    write(tmp_path / "imu.csv", ["time", "accel.x", "accel.z"],
-          [(repr(float(a)), 0.1, 9.8) for a in ti])
+    write(
+        tmp_path / "pro.csv",
+        ["time", "w.velocity", "w.voltage"],
+        [(repr(float(a)), 2.0, 1.0) for a in tw],
+    )
+    write(
+        tmp_path / "imu.csv",
+        ["time", "accel.x", "accel.z"],
+        [(repr(float(a)), 0.1, 9.8) for a in ti],
+    )
     log = read_csv([tmp_path / "pro.csv", tmp_path / "imu.csv"], robot())
     np.testing.assert_array_equal(log.wheels["w"].velocity.t, tw)
     np.testing.assert_array_equal(log.accel_forward.t, ti)
@@ -192,13 +220,22 @@ def test_several_files_own_time_bases(tmp_path):
 
 
 def test_velocity_units_signs_and_mapping(tmp_path):
-    rb = parse_robot({
-        "robot": {"wheel_radius": 0.2},
-        "wheels": [{"name": "l", "velocity_column": "velL", "velocity_unit": "m/s", "sign": -1,
-                    "current_column": "curL"}],
-        "imu": {"forward_axis": "y", "forward_sign": -1, "accel_y_column": "ay"},
-        "motor": {"input": "current"},
-    })
+    rb = parse_robot(
+        {
+            "robot": {"wheel_radius": 0.2},
+            "wheels": [
+                {
+                    "name": "l",
+                    "velocity_column": "velL",
+                    "velocity_unit": "m/s",
+                    "sign": -1,
+                    "current_column": "curL",
+                }
+            ],
+            "imu": {"forward_axis": "y", "forward_sign": -1, "accel_y_column": "ay"},
+            "motor": {"input": "current"},
+        }
+    )
     write(tmp_path / "f.csv", ["time", "velL", "curL", "ay"], [(0, 0.4, 2.0, 1.5), (1, 0.4, 2, 1)])
     log = read_csv(tmp_path / "f.csv", rb)
     np.testing.assert_allclose(log.wheels["l"].velocity.values, [-2.0, -2.0])  # -0.4 / 0.2
@@ -229,13 +266,19 @@ def test_sim_csv_roundtrip(tmp_path, sim_robot, sim_run):
         np.testing.assert_allclose(wl.input.values, sim_run[f"{w}.voltage"], atol=1e-12)
     np.testing.assert_allclose(log.accel_forward.values, sim_run["accel.x"], atol=1e-15)
     with pytest.raises(ValueError, match="unknown keys"):
-        write_sim_log_csv(tmp_path / "x.csv", {**sim_run, "rigth.position": sim_run["time"]},
-                          sim_robot)
+        write_sim_log_csv(
+            tmp_path / "x.csv", {**sim_run, "rigth.position": sim_run["time"]}, sim_robot
+        )
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 30), st.sampled_from(["1.0", "nan", "", "x", "inf"])),
-                min_size=1, max_size=60))
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 30), st.sampled_from(["1.0", "nan", "", "x", "inf"])),
+        min_size=1,
+        max_size=60,
+    )
+)
 def test_every_sample_accounted(tmp_path_factory, rows):
     """read == used + rejected for every stream, whatever the stamps and values."""
     d = tmp_path_factory.mktemp("acc")

@@ -61,8 +61,9 @@ def test_unknown_key_names_it_and_lists_allowed(doc, key, where):
 
 
 def test_unknown_key_lists_allowed_keys():
-    with pytest.raises(RobotConfigError, match="allowed: counts_per_rev, max_wheel_speed, name, "
-                                               "wheel_radius"):
+    with pytest.raises(
+        RobotConfigError, match="allowed: counts_per_rev, max_wheel_speed, name, wheel_radius"
+    ):
         parse_robot(base(robot={"wheel_radius": 0.1, "radius": 0.1}))
 
 
@@ -75,10 +76,21 @@ def test_unknown_key_lists_allowed_keys():
         ({"log": {"gap_periods": 0.5}}, r"log\.gap_periods"),
         ({"imu": {"forward_axis": "w"}}, r"imu\.forward_axis = 'w'; allowed: 'x', 'y', 'z'"),
         ({"imu": {"forward_sign": 2}}, r"imu\.forward_sign"),
-        ({"motor": {"input": "voltage", "inertia": 0.0, "torque_per_volt": 1.0}},
-         r"motor\.inertia = 0\.0 is out of range"),
-        ({"motor": {"input": "voltage", "inertia": 1.0, "damping": -1.0, "torque_per_volt": 1.0}},
-         r"motor\.damping"),
+        (
+            {"motor": {"input": "voltage", "inertia": 0.0, "torque_per_volt": 1.0}},
+            r"motor\.inertia = 0\.0 is out of range",
+        ),
+        (
+            {
+                "motor": {
+                    "input": "voltage",
+                    "inertia": 1.0,
+                    "damping": -1.0,
+                    "torque_per_volt": 1.0,
+                }
+            },
+            r"motor\.damping",
+        ),
     ],
 )
 def test_out_of_range_names_field_and_range(over, field):
@@ -104,8 +116,18 @@ def test_wheel_field_errors():
 
 
 def test_motor_gain_and_json():
-    r = parse_robot(base(motor={"input": "voltage", "inertia": 0.02, "damping": 0.003,
-                                "torque_constant": 0.05, "resistance": 2.0, "gear_ratio": 40}))
+    r = parse_robot(
+        base(
+            motor={
+                "input": "voltage",
+                "inertia": 0.02,
+                "damping": 0.003,
+                "torque_constant": 0.05,
+                "resistance": 2.0,
+                "gear_ratio": 40,
+            }
+        )
+    )
     assert r.motor.input_gain == pytest.approx(0.05 * 40 / 2.0)
     cfg = json.loads(r.estimator_config_json())
     assert cfg == {
@@ -115,8 +137,9 @@ def test_motor_gain_and_json():
     }
     r = parse_robot(base(motor={"input": "voltage", "inertia": 1.0, "torque_per_volt": 0.7}))
     assert r.motor.input_gain == 0.7
-    r = parse_robot(base(motor={"input": "current", "inertia": 1.0, "torque_constant": 0.1,
-                                "gear_ratio": 20}))
+    r = parse_robot(
+        base(motor={"input": "current", "inertia": 1.0, "torque_constant": 0.1, "gear_ratio": 20})
+    )
     assert r.motor.input_gain == pytest.approx(2.0)
     r = parse_robot(base(motor={"input": "effort", "inertia": 1.0}))
     assert r.motor.input_gain == 1.0
@@ -129,11 +152,15 @@ def test_motor_gain_and_json():
     [
         ({"inertia": 1.0}, r"motor\.input is required"),
         ({"input": "voltage", "inertia": 1.0}, "torque_per_volt or both"),
-        ({"input": "voltage", "inertia": 1.0, "torque_per_volt": 1.0, "resistance": 1.0},
-         "not both"),
+        (
+            {"input": "voltage", "inertia": 1.0, "torque_per_volt": 1.0, "resistance": 1.0},
+            "not both",
+        ),
         ({"input": "current", "inertia": 1.0}, r"motor\.torque_constant"),
-        ({"input": "current", "inertia": 1.0, "torque_constant": 0.1, "torque_per_volt": 1.0},
-         r"motor\.torque_per_volt does not apply"),
+        (
+            {"input": "current", "inertia": 1.0, "torque_constant": 0.1, "torque_per_volt": 1.0},
+            r"motor\.torque_per_volt does not apply",
+        ),
         ({"input": "voltage", "torque_per_volt": 1.0}, r"motor\.inertia is required"),
         ({"input": "volts"}, r"motor\.input = 'volts'"),
     ],
@@ -143,13 +170,30 @@ def test_motor_inconsistent(motor, match):
         parse_robot(base(motor=motor))
 
 
+def test_angle_noise_from_counts_per_rev():
+    r = parse_robot(base(robot={"wheel_radius": 0.1, "counts_per_rev": 4096}))
+    cfg = json.loads(r.estimator_config_json())
+    assert cfg["filter"] == {"angle_noise": pytest.approx(2 * 3.141592653589793 / 4096 / 12**0.5)}
+    r = parse_robot(
+        base(
+            robot={"wheel_radius": 0.1, "counts_per_rev": 4096},
+            estimator={"filter": {"speed_noise": 0.1}},
+        )
+    )
+    assert json.loads(r.estimator_config_json())["filter"] == {"speed_noise": 0.1}
+
+
 def test_estimator_passthrough_and_accel_merge():
-    r = parse_robot(base(
-        calibration={"stationary_window": 1.0},
-        estimator={"filter": {"process_noise": 50.0, "kind": "augmented"},
-                   "accel": {"cutoff": 30.0, "initial_bias": 0.1},
-                   "detector": {"alpha_threshold": 1.0}},
-    ))
+    r = parse_robot(
+        base(
+            calibration={"stationary_window": 1.0},
+            estimator={
+                "filter": {"process_noise": 50.0, "kind": "augmented"},
+                "accel": {"cutoff": 30.0, "initial_bias": 0.1},
+                "detector": {"alpha_threshold": 1.0},
+            },
+        )
+    )
     cfg = json.loads(r.estimator_config_json())
     assert cfg["filter"] == {"process_noise": 50.0, "kind": "augmented"}
     assert cfg["accel"] == {"bias_window": 1.0, "cutoff": 30.0, "initial_bias": 0.1}
@@ -179,4 +223,8 @@ def test_borealtc_example_loads():
     assert r.wheel("left").velocity_unit == "m/s"
     assert r.motor.input == "current" and not r.motor.has_model
     assert json.loads(r.estimator_config_json()) == {
-        "wheel_radius": 0.165, "model": None, "accel": {"bias_window": 0.0, "cutoff": 50.0}}
+        "wheel_radius": 0.165,
+        "model": None,
+        "filter": {"speed_noise": 0.05},
+        "accel": {"bias_window": 0.0, "cutoff": 50.0},
+    }

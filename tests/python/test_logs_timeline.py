@@ -14,8 +14,14 @@ from traction.logs import (
     read_csv,
 )
 
-ROBOT = parse_robot({"robot": {"wheel_radius": 0.1}, "wheels": [{"name": "w"}],
-                     "motor": {"input": "voltage"}, "calibration": {"stationary_window": 0.0}})
+ROBOT = parse_robot(
+    {
+        "robot": {"wheel_radius": 0.1},
+        "wheels": [{"name": "w"}],
+        "motor": {"input": "voltage"},
+        "calibration": {"stationary_window": 0.0},
+    }
+)
 
 
 def log_of(accel_t, wheel=None, angle=None, inp=None):
@@ -36,7 +42,7 @@ def log_of(accel_t, wheel=None, angle=None, inp=None):
 def test_slow_wheels_fuse_with_fast_imu_by_time():
     rng = np.random.default_rng(1)
     ti = np.arange(1000) * 0.01 + rng.uniform(-1e-3, 1e-3, 1000)  # 100 Hz, jitter
-    tw = np.arange(60) / 6.5 + rng.uniform(-4e-3, 4e-3, 60)        # 6.5 Hz, jitter
+    tw = np.arange(60) / 6.5 + rng.uniform(-4e-3, 4e-3, 60)  # 6.5 Hz, jitter
     vw = rng.standard_normal(60)
     tl = build_timeline(log_of(ti, wheel=(tw, vw)), ROBOT)
     assert tl.reference == "stamps of imu.accel_forward"
@@ -74,7 +80,7 @@ def test_input_zero_order_hold():
     samp = build_timeline(log, ROBOT, input_alignment="sample").wheels["w"].u
     assert np.isnan(prev[0])
     np.testing.assert_array_equal(prev[1:11], u[0:10])  # u[k] = input logged at step k-1
-    np.testing.assert_array_equal(samp[:10], u[:10])    # u[k] = input logged at step k
+    np.testing.assert_array_equal(samp[:10], u[:10])  # u[k] = input logged at step k
     # held for gap_periods (3) input periods, then unknown until the next input
     np.testing.assert_array_equal(samp[10:13], [9, 9, 9])
     assert np.isnan(samp[13:16]).all()
@@ -83,8 +89,13 @@ def test_input_zero_order_hold():
 
 
 def test_input_robot_alignment_default():
-    r = parse_robot({"robot": {"wheel_radius": 0.1}, "wheels": [{"name": "w"}],
-                     "motor": {"input": "current", "input_alignment": "sample"}})
+    r = parse_robot(
+        {
+            "robot": {"wheel_radius": 0.1},
+            "wheels": [{"name": "w"}],
+            "motor": {"input": "current", "input_alignment": "sample"},
+        }
+    )
     t = np.arange(5) * 0.01
     tl = build_timeline(log_of(t, wheel=(t, t), inp=(t, t + 1)), r)
     np.testing.assert_array_equal(tl.wheels["w"].u, t + 1)
@@ -117,8 +128,10 @@ def test_wheel_samples_outside_or_in_gaps_are_counted():
     ti = np.r_[np.arange(0, 1, 0.01), np.arange(1.5, 2.0, 0.01)]
     tw = np.arange(0, 3.0, 0.1)
     w = build_timeline(log_of(ti, wheel=(tw, tw)), ROBOT).wheels["w"]
-    assert w.not_placed == {"outside the timeline": 10,  # 2.0 ... 2.9 s
-                            "no step within half a period (timeline gap)": 5}  # 1.0 ... 1.4 s
+    assert w.not_placed == {
+        "outside the timeline": 10,  # 2.0 ... 2.9 s
+        "no step within half a period (timeline gap)": 5,
+    }  # 1.0 ... 1.4 s
     assert w.placed == 15
 
 
@@ -150,7 +163,8 @@ def test_sim_log_timeline_matches_run(tmp_path, sim_robot, sim_run):
     np.testing.assert_array_equal(tl.t, t)
     for w in ("right", "left"):
         om = tl.wheels[w].omega_meas
-        np.testing.assert_allclose(om[1:], np.diff(sim_run[f"{w}.position"]) / np.diff(t),
-                                   rtol=1e-9)
+        np.testing.assert_allclose(
+            om[1:], np.diff(sim_run[f"{w}.position"]) / np.diff(t), rtol=1e-9
+        )
         np.testing.assert_array_equal(tl.wheels[w].u[1:], sim_run[f"{w}.voltage"][:-1])
     np.testing.assert_array_equal(tl.accel_forward, sim_run["accel.x"])

@@ -36,15 +36,33 @@ def test_write_results_all_files(tmp_path):
     t = np.arange(n) * 0.01
     est = estimates(n)
     origin = 1_700_000_000_000_000_000
-    events = {"right": [Event(0.1, 0.25, 3.5, True), {"start": 0.3, "end": 0.4,
-                                                      "peak_alpha": -1.0, "pure_slip": False}]}
+    events = {
+        "right": [
+            Event(0.1, 0.25, 3.5, True),
+            {"start": 0.3, "end": 0.4, "peak_alpha": -1.0, "pure_slip": False},
+        ]
+    }
     paths = write_results(tmp_path / "out", t, est, events=events, time_origin_ns=origin)
-    assert set(paths) == {"csv:right", "csv:left", "parquet:right", "parquet:left", "events",
-                          "mcap"}
+    assert set(paths) == {
+        "csv:right",
+        "csv:left",
+        "parquet:right",
+        "parquet:left",
+        "events",
+        "mcap",
+    }
 
     rows = list(csv.reader(io.StringIO(paths["csv:right"].read_text())))
-    assert rows[0] == ["time", "omega_hat", "v_over_r", "alpha", "alpha_dot", "state", "flags",
-                       "omega_meas"]
+    assert rows[0] == [
+        "time",
+        "omega_hat",
+        "v_over_r",
+        "alpha",
+        "alpha_dot",
+        "state",
+        "flags",
+        "omega_meas",
+    ]
     assert len(rows) == n + 1
     np.testing.assert_allclose([float(r[3]) for r in rows[1:]], est["right"]["alpha"])
 
@@ -59,8 +77,10 @@ def test_write_results_all_files(tmp_path):
     ev = json.loads(paths["events"].read_text())
     assert ev["time_origin_ns"] == origin
     assert ev["wheels"] == {
-        "right": [{"start": 0.1, "end": 0.25, "peak_alpha": 3.5, "pure_slip": True},
-                  {"start": 0.3, "end": 0.4, "peak_alpha": -1.0, "pure_slip": False}],
+        "right": [
+            {"start": 0.1, "end": 0.25, "peak_alpha": 3.5, "pure_slip": True},
+            {"start": 0.3, "end": 0.4, "peak_alpha": -1.0, "pure_slip": False},
+        ],
         "left": [],
     }
 
@@ -78,7 +98,7 @@ def test_write_results_all_files(tmp_path):
         assert all(c.message_encoding == "cdr" for c in summary.channels.values())
         got = {"right": [], "left": []}
         last = -1
-        for _schema, channel, message, msg in reader.iter_decoded_messages():
+        for _schema, _channel, message, msg in reader.iter_decoded_messages():
             assert message.log_time >= last  # time-ordered across wheels
             last = message.log_time
             got[msg.wheel].append((message.log_time, msg))
@@ -101,16 +121,36 @@ def test_bulk_wheel_slip_encoding_matches_mcap_ros2(tmp_path):
     with p.open("wb") as f:
         w = Ros2Writer(f)
         schema = w.register_msgdef(_cdr.WHEEL_SLIP_TYPE, _cdr.WHEEL_SLIP_MSGDEF)
-        w.write_message("/x", schema, {
-            "header": {"stamp": {"sec": 12, "nanosec": 345}, "frame_id": "base_link"},
-            "wheel": "front_left", "omega_hat": 1.5, "v_over_r": -0.25, "alpha": 1.75,
-            "alpha_dot": 3.0, "state": 2, "flags": 7}, log_time=12_000_000_345)
+        w.write_message(
+            "/x",
+            schema,
+            {
+                "header": {"stamp": {"sec": 12, "nanosec": 345}, "frame_id": "base_link"},
+                "wheel": "front_left",
+                "omega_hat": 1.5,
+                "v_over_r": -0.25,
+                "alpha": 1.75,
+                "alpha_dot": 3.0,
+                "state": 2,
+                "flags": 7,
+            },
+            log_time=12_000_000_345,
+        )
         w.finish()
     with p.open("rb") as f:
         ref = next(make_reader(f).iter_messages())[2].data
-    ours = _cdr.encode_wheel_slip(np.array([12_000_000_345]), "front_left", {
-        "omega_hat": np.array([1.5]), "v_over_r": np.array([-0.25]), "alpha": np.array([1.75]),
-        "alpha_dot": np.array([3.0]), "state": np.array([2]), "flags": np.array([7])})[0]
+    ours = _cdr.encode_wheel_slip(
+        np.array([12_000_000_345]),
+        "front_left",
+        {
+            "omega_hat": np.array([1.5]),
+            "v_over_r": np.array([-0.25]),
+            "alpha": np.array([1.75]),
+            "alpha_dot": np.array([3.0]),
+            "state": np.array([2]),
+            "flags": np.array([7]),
+        },
+    )[0]
     assert ours == ref
 
 

@@ -417,18 +417,7 @@ pub struct ModelError {
     pub torque_per_volt: f64,
 }
 
-/// Controller configuration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default, deny_unknown_fields)]
-pub struct Controller {
-    /// Right-wheel tracker gains.
-    pub right: TrackerGains,
-    /// Left-wheel tracker gains (the thesis did not tune the left wheel: Sec. 4.5.1).
-    pub left: TrackerGains,
-    /// Error of the model used by the controllers and filters.
-    pub model_error: ModelError,
-}
-
+@@CONTROLLER@@
 /// Estimator configuration (shared with `traction analyze`).
 pub use crate::estimator::EstimatorSpec;
 
@@ -636,32 +625,7 @@ impl Scenario {
         check("reference.start", rf.start, 0.0, 600.0)?;
         check("reference.ramp_rate", rf.ramp_rate, 1e-6, 1e4)?;
         check("reference.target", rf.target, -1e3, 1e3)?;
-        for (w, g) in [
-            ("right", &self.controller.right),
-            ("left", &self.controller.left),
-        ] {
-            let kp = if w == "right" {
-                "controller.right.kp"
-            } else {
-                "controller.left.kp"
-            };
-            let ki = if w == "right" {
-                "controller.right.ki"
-            } else {
-                "controller.left.ki"
-            };
-            check(kp, g.kp, 0.0, 1e4)?;
-            check(ki, g.ki, 0.0, 1e5)?;
-        }
-        let me = &self.controller.model_error;
-        check("controller.model_error.inertia", me.inertia, -0.9, 10.0)?;
-        check("controller.model_error.damping", me.damping, -0.9, 10.0)?;
-        check(
-            "controller.model_error.torque_per_volt",
-            me.torque_per_volt,
-            -0.9,
-            10.0,
-        )?;
+        self.controller.validate()?;
         self.estimator.validate(1.0 / t.control_rate)?;
         self.check_stability()
     }

@@ -431,8 +431,9 @@ def encode_imu(
         "orientation": np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
         "orientation_covariance": ocov,
         "linear_acceleration": np.asarray(accel, dtype=float).reshape(n, 3),
-        "angular_velocity": (np.zeros((n, 3)) if gyro is None
-                             else np.asarray(gyro, dtype=float).reshape(n, 3)),
+        "angular_velocity": (
+            np.zeros((n, 3)) if gyro is None else np.asarray(gyro, dtype=float).reshape(n, 3)
+        ),
     }
     return b.rows(n, vals)
 

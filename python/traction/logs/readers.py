@@ -160,8 +160,10 @@ class _CsvFile:
             raise LogError(f"cannot parse {str(self.path)!r}: {err}") from None
         if not vals[cols[0]]:
             raise LogError(f"empty log: {str(self.path)!r} has a header but no data rows")
-        return {c: (np.array(vals[c], dtype=np.float64), np.array(codes[c], dtype=np.int8))
-                for c in cols}
+        return {
+            c: (np.array(vals[c], dtype=np.float64), np.array(codes[c], dtype=np.int8))
+            for c in cols
+        }
 
 
 class _CsvSet:
@@ -192,14 +194,21 @@ class _CsvSet:
 
 
 def _csv_stream(
-    files: _CsvSet, f: _CsvFile, col: str, name: str, unit: str, scale: float, gap: float,
+    files: _CsvSet,
+    f: _CsvFile,
+    col: str,
+    name: str,
+    unit: str,
+    scale: float,
+    gap: float,
     report: ReadReport,
 ) -> Stream:
     t, _tcodes = f.get(files.time_column)
     v, codes = f.get(col)
     # a row whose time field is empty or garbage has t = NaN: rejected as a non-finite stamp
-    s, rep = clean(name, unit, f"{f.path.name}:{col}", t, v * scale, gap_periods=gap,
-                   pre_rejected=_pre(codes))
+    s, rep = clean(
+        name, unit, f"{f.path.name}:{col}", t, v * scale, gap_periods=gap, pre_rejected=_pre(codes)
+    )
     report.streams[name] = rep
     return s
 
@@ -252,13 +261,16 @@ def read_csv(paths: str | Path | Sequence[str | Path], robot: RobotConfig) -> Lo
         fi = None
         if robot.motor is not None:
             kind = robot.motor.input
-            fi = files.require(w.column(kind), f"wheel {w.name!r} motor input, "
-                               f"wheels[].{kind}_column (motor.input = {kind!r})")
+            fi = files.require(
+                w.column(kind),
+                f"wheel {w.name!r} motor input, wheels[].{kind}_column (motor.input = {kind!r})",
+            )
         plan.append((w, src, f, fi))
     imu = robot.imu
     fwd = imu.forward_signal
-    ffwd = files.require(imu.columns[fwd], f"forward accelerometer, imu.{fwd.replace('.', '_')}"
-                         "_column")
+    ffwd = files.require(
+        imu.columns[fwd], f"forward accelerometer, imu.{fwd.replace('.', '_')}_column"
+    )
     imu_files = {fwd: ffwd}
     for sig in imu.columns:
         if sig == fwd:
@@ -275,22 +287,32 @@ def read_csv(paths: str | Path | Sequence[str | Path], robot: RobotConfig) -> Lo
         wl = WheelLog(w.name, src)
         if src == "velocity":
             scale = w.sign / robot.wheel_radius if w.velocity_unit == "m/s" else float(w.sign)
-            wl.velocity = _csv_stream(files, f, col, f"{w.name}.velocity", "rad/s", scale, gap,
-                                      report)
+            wl.velocity = _csv_stream(
+                files, f, col, f"{w.name}.velocity", "rad/s", scale, gap, report
+            )
         else:
             raw = _csv_stream(files, f, col, f"{w.name}.angle", src, 1.0, gap, report)
             wl.angle = _to_angle(raw, report.streams[raw.name], w, src, robot)
         if fi is not None and robot.motor is not None:
             kind = robot.motor.input
-            wl.input = _csv_stream(files, fi, w.column(kind), f"{w.name}.input",
-                                   robot.motor.input_unit, float(w.sign), gap, report)
+            wl.input = _csv_stream(
+                files,
+                fi,
+                w.column(kind),
+                f"{w.name}.input",
+                robot.motor.input_unit,
+                float(w.sign),
+                gap,
+                report,
+            )
             wl.input_unit = robot.motor.input_unit
         wheels[w.name] = wl
     imu_streams = {}
     for sig, fs in imu_files.items():
         unit = "m/s^2" if sig.startswith("accel") else "rad/s"
-        imu_streams[sig] = _csv_stream(files, fs, imu.columns[sig], f"imu.{sig}", unit, 1.0, gap,
-                                       report)
+        imu_streams[sig] = _csv_stream(
+            files, fs, imu.columns[sig], f"imu.{sig}", unit, 1.0, gap, report
+        )
     log = _finish([str(p) for p in plist], 0, wheels, imu_streams, robot, report)
     return log
 
@@ -308,8 +330,15 @@ def _to_angle(
     else:
         scale = float(w.sign)
         wrap = w.position_wrap
-    return unwrap_encoder(raw, rep, kind=src, wrap=wrap, scale=scale,
-                          max_speed=robot.max_wheel_speed, gap_periods=robot.log.gap_periods)
+    return unwrap_encoder(
+        raw,
+        rep,
+        kind=src,
+        wrap=wrap,
+        scale=scale,
+        max_speed=robot.max_wheel_speed,
+        gap_periods=robot.log.gap_periods,
+    )
 
 
 def _finish(
@@ -324,12 +353,19 @@ def _finish(
     for name, rep in report.streams.items():
         if rep.used == 0:
             why = ", ".join(f"{k}: {v}" for k, v in rep.rejected.items()) or "no samples"
-            raise LogError(f"empty log: stream {name!r} ({rep.source}) has no usable sample "
-                           f"({rep.read} read; {why})")
+            raise LogError(
+                f"empty log: stream {name!r} ({rep.source}) has no usable sample "
+                f"({rep.read} read; {why})"
+            )
     imu = robot.imu
     raw = imu_streams[imu.forward_signal]
-    fwd = Stream("imu.accel_forward", "m/s^2", raw.t, imu.forward_sign * raw.values,
-                 raw.source + (" (x -1)" if imu.forward_sign < 0 else ""))
+    fwd = Stream(
+        "imu.accel_forward",
+        "m/s^2",
+        raw.t,
+        imu.forward_sign * raw.values,
+        raw.source + (" (x -1)" if imu.forward_sign < 0 else ""),
+    )
     if all(f"accel.{a}" in imu_streams for a in "xyz"):
         acc = [imu_streams[f"accel.{a}"] for a in "xyz"]
         if len({len(a) for a in acc}) == 1 and all(np.array_equal(acc[0].t, a.t) for a in acc):
@@ -368,8 +404,9 @@ def _bag_kind(path: Path) -> str:
     if not path.exists():
         raise LogError(f"log {str(path)!r} does not exist")
     if path.suffix not in (".mcap", ".db3"):
-        raise LogError(f"{str(path)!r}: a bag is a directory with metadata.yaml, a .mcap or a "
-                       ".db3 file")
+        raise LogError(
+            f"{str(path)!r}: a bag is a directory with metadata.yaml, a .mcap or a .db3 file"
+        )
     if path.stat().st_size == 0:
         raise LogError(f"empty log: {str(path)!r} is an empty file")
     return path.suffix
@@ -423,8 +460,10 @@ def read_bag(path: str | Path, robot: RobotConfig) -> LogData:
         reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as err:  # noqa: BLE001 - rosbags/mcap/sqlite raise many types
-        raise LogError(f"cannot open bag {str(p)!r} (truncated or corrupt?): "
-                       f"{type(err).__name__}: {err}{_hint(p)}") from None
+        raise LogError(
+            f"cannot open bag {str(p)!r} (truncated or corrupt?): "
+            f"{type(err).__name__}: {err}{_hint(p)}"
+        ) from None
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
         listing = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "no topics"
@@ -505,10 +544,26 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
     pending: list[tuple[str, str, str, np.ndarray, np.ndarray, dict]] = []
     st = choose_stamps(topic, stamp, ok)
     for k, a in enumerate("xyz"):
-        pending.append((f"imu.accel.{a}", "m/s^2", f"{topic}.linear_acceleration.{a}", st,
-                        accel[:, k], {UNDECODABLE: ~ok}))
-        pending.append((f"imu.gyro.{a}", "rad/s", f"{topic}.angular_velocity.{a}", st,
-                        gyro[:, k], {UNDECODABLE: ~ok}))
+        pending.append(
+            (
+                f"imu.accel.{a}",
+                "m/s^2",
+                f"{topic}.linear_acceleration.{a}",
+                st,
+                accel[:, k],
+                {UNDECODABLE: ~ok},
+            )
+        )
+        pending.append(
+            (
+                f"imu.gyro.{a}",
+                "rad/s",
+                f"{topic}.angular_velocity.{a}",
+                st,
+                gyro[:, k],
+                {UNDECODABLE: ~ok},
+            )
+        )
 
     # ---- joints
     by_topic: dict[str, list[WheelConfig]] = {}
@@ -538,14 +593,19 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
             j = batch.joints[w.joint]
             if not j["present"].any():
                 seen = ", ".join(sorted(batch.names_seen)) or "none"
-                raise LogError(f"missing joint {w.joint!r} (wheel {w.name!r}, wheels[].joint) on "
-                               f"{topic!r}; joint names in the bag: {seen}")
+                raise LogError(
+                    f"missing joint {w.joint!r} (wheel {w.name!r}, wheels[].joint) on "
+                    f"{topic!r}; joint names in the bag: {seen}"
+                )
             pres = j["present"] | ~batch.ok  # undecodable messages may have carried it: count
             if w.speed_source == "counts":
-                raise LogError(f"wheel {w.name!r}: speed_source = 'counts' is not available in a "
-                               "bag (JointState gives position, velocity)")
+                raise LogError(
+                    f"wheel {w.name!r}: speed_source = 'counts' is not available in a "
+                    "bag (JointState gives position, velocity)"
+                )
             src = _speed_source(
-                w, {"velocity": j["has_velocity"].any(), "position": j["has_position"].any()},
+                w,
+                {"velocity": j["has_velocity"].any(), "position": j["has_position"].any()},
                 f" on {topic!r} joint {w.joint!r}",
             )
             wheel_plan[w.name] = (w, src)
@@ -566,8 +626,16 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
             for i, m in _fallback(raws[topic], ~ok, _FLOAT64, deser).items():
                 data[i] = m.data  # type: ignore[attr-defined]
                 ok[i] = True
-            pending.append((f"{w.name}.input", robot.motor.input, topic,
-                            np.asarray(recv[topic], dtype=np.int64), data, {UNDECODABLE: ~ok}))
+            pending.append(
+                (
+                    f"{w.name}.input",
+                    robot.motor.input,
+                    topic,
+                    np.asarray(recv[topic], dtype=np.int64),
+                    data,
+                    {UNDECODABLE: ~ok},
+                )
+            )
 
     # ---- common time origin, cleaning
     valid = [s[3][~s[5][UNDECODABLE]] for s in pending if (~s[5][UNDECODABLE]).any()]

@@ -73,7 +73,8 @@ Schema (every key except ``robot.wheel_radius`` and ``wheels[].name`` is optiona
     resistance = 1.0           # R_m [ohm], (0, 1e4] (voltage input)
     gear_ratio = 50.0          # N, motor revolutions per wheel revolution, (0, 1e5], default 1
 
-    [estimator.filter]         # passed verbatim to the native estimator, which validates it
+    [estimator.filter]         # passed verbatim to the native estimator, which validates it;
+                               #   angle_noise defaults to 2 pi / counts_per_rev / sqrt(12)
     [estimator.accel]          # merged over {"bias_window": stationary_window, "cutoff": 50}
     [estimator.detector]
 
@@ -463,8 +464,16 @@ class RobotConfig:
         else:
             cfg["model"] = None
         est = self.estimator
-        if "filter" in est:
-            cfg["filter"] = dict(est["filter"])
+        filt = dict(est.get("filter", {}))
+        if (
+            self.counts_per_rev is not None
+            and "angle_noise" not in filt
+            and "speed_noise" not in filt
+        ):
+            # encoder quantisation: one count is 2 pi / N rad, uniform -> sigma = q / sqrt(12)
+            filt["angle_noise"] = 2 * math.pi / self.counts_per_rev / math.sqrt(12)
+        if filt:
+            cfg["filter"] = filt
         accel = {"bias_window": self.calibration.stationary_window, "cutoff": ACCEL_CUTOFF}
         accel.update(est.get("accel", {}))
         cfg["accel"] = accel
@@ -481,7 +490,10 @@ class RobotConfig:
             ``{"wheel_radius": r [m], "model": {"inertia": J [kg m^2], "damping": B
             [N m s/rad], "input_gain": G [N m per unit of input]} | null, "filter": {...},
             "accel": {"bias_window": [s], "cutoff": [rad/s], ...}, "detector": {...}}``;
-            ``filter``/``detector`` only when ROBOT.toml has them. Keys are sorted.
+            ``filter``/``detector`` only when there are values. ``filter.angle_noise`` [rad]
+            defaults to the encoder quantisation 2π/counts_per_rev/√12 when
+            ``robot.counts_per_rev`` is set and neither ``filter.angle_noise`` nor
+            ``filter.speed_noise`` is. Keys are sorted.
         """
         return json.dumps(self.estimator_config(), sort_keys=True)
 
@@ -532,9 +544,7 @@ def _parse_wheel(t: Mapping[str, Any], where: str) -> WheelConfig:
         raise RobotConfigError(f"ROBOT.toml: {where}.name is required")
     name = t["name"]
     if not isinstance(name, str) or not _NAME_RE.match(name):
-        raise RobotConfigError(
-            f"ROBOT.toml: {where}.name = {name!r}; must match [A-Za-z0-9_-]+"
-        )
+        raise RobotConfigError(f"ROBOT.toml: {where}.name = {name!r}; must match [A-Za-z0-9_-]+")
     cols = {f"{s}_column": _string(t, f"{s}_column", where, f"{name}.{s}") for s in _SIGNALS}
     return WheelConfig(
         name=name,
@@ -582,8 +592,7 @@ def _parse_motor(t: Mapping[str, Any]) -> MotorConfig:
     kind = _choice(t, "input", "motor", tuple(INPUT_UNITS), "voltage")
     m = MotorConfig(
         input=kind,
-        input_alignment=_choice(t, "input_alignment", "motor", ("previous", "sample"),
-                                "previous"),
+        input_alignment=_choice(t, "input_alignment", "motor", ("previous", "sample"), "previous"),
         inertia=_number(t, "inertia", "motor", 0.0, 1e4, lo_open=True),
         damping=_number(t, "damping", "motor", 0.0, 1e4, 0.0),  # type: ignore[arg-type]
         torque_per_volt=_number(t, "torque_per_volt", "motor", 0.0, 1e4, lo_open=True),
@@ -602,8 +611,9 @@ def _parse_motor(t: Mapping[str, Any]) -> MotorConfig:
             raise RobotConfigError(
                 f"ROBOT.toml: motor.{key} does not apply to motor.input = {kind!r}"
             )
-    model_keys = [k for k in ("damping", "torque_per_volt", "torque_constant", "resistance")
-                  if k in t]
+    model_keys = [
+        k for k in ("damping", "torque_per_volt", "torque_constant", "resistance") if k in t
+    ]
     if m.inertia is None:
         if model_keys:
             raise RobotConfigError(

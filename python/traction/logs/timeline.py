@@ -105,12 +105,15 @@ class Timeline:
 
     def summary(self) -> str:
         """Plain-text summary for the terminal."""
-        lines = [f"timeline: {len(self.t)} steps, {self.reference}, "
-                 f"period {self.period * 1e3:.3f} ms"]
+        lines = [
+            f"timeline: {len(self.t)} steps, {self.reference}, period {self.period * 1e3:.3f} ms"
+        ]
         for w in self.wheels.values():
             np_ = ", ".join(f"{k}: {v}" for k, v in w.not_placed.items())
-            lines.append(f"  {w.name}: {w.placed}/{w.measurements} speed measurements placed"
-                         + (f" ({np_})" if np_ else ""))
+            lines.append(
+                f"  {w.name}: {w.placed}/{w.measurements} speed measurements placed"
+                + (f" ({np_})" if np_ else "")
+            )
         lines += [f"warning: {x}" for x in self.warnings]
         return "\n".join(lines)
 
@@ -130,8 +133,9 @@ def _speed(stream_angle: Stream | None, stream_vel: Stream | None) -> tuple[np.n
     return t[1:][ok], w[ok]
 
 
-def _place(grid: np.ndarray, half: float, gap: float, ts: np.ndarray, vs: np.ndarray,
-           out: np.ndarray) -> dict[str, int]:
+def _place(
+    grid: np.ndarray, half: float, gap: float, ts: np.ndarray, vs: np.ndarray, out: np.ndarray
+) -> dict[str, int]:
     """Put samples at the nearest grid step; return not-placed counts.
 
     A sample is placed if it is within half the step interval it falls in (so with a
@@ -169,8 +173,9 @@ def _place(grid: np.ndarray, half: float, gap: float, ts: np.ndarray, vs: np.nda
     return notp
 
 
-def _hold(grid: np.ndarray, half: float, s: Stream | None, alignment: str,
-          max_age: float) -> np.ndarray:
+def _hold(
+    grid: np.ndarray, half: float, s: Stream | None, alignment: str, max_age: float
+) -> np.ndarray:
     """Zero-order hold of an input stream on the grid (see the module docstring)."""
     u = np.full(len(grid), np.nan)
     if s is None or len(s) == 0:

@@ -95,8 +95,12 @@ def _event_dict(e: Event | Mapping[str, Any]) -> dict[str, Any]:
     missing = {"start", "end", "peak_alpha", "pure_slip"} - set(d)
     if missing:
         raise ValueError(f"event {d!r} lacks {sorted(missing)}")
-    return {"start": float(d["start"]), "end": float(d["end"]),
-            "peak_alpha": float(d["peak_alpha"]), "pure_slip": bool(d["pure_slip"])}
+    return {
+        "start": float(d["start"]),
+        "end": float(d["end"]),
+        "peak_alpha": float(d["peak_alpha"]),
+        "pure_slip": bool(d["pure_slip"]),
+    }
 
 
 def write_results(
@@ -118,7 +122,9 @@ def write_results(
     t : ndarray, shape (n,)
         Timeline [s] since ``time_origin_ns``.
     estimates : mapping wheel -> mapping column -> ndarray, shape (n,)
-        Must contain :data:`REQUIRED_ESTIMATES`; other columns go to CSV/Parquet only.
+        Must contain :data:`REQUIRED_ESTIMATES` (``v_over_r`` may be given as
+        ``ground_speed``, the name :func:`traction.estimate` returns); other columns go to
+        CSV/Parquet only.
     events : mapping wheel -> sequence of Event (or dicts with the same keys), optional
         Traction-loss intervals; a wheel without events gets an empty list.
     time_origin_ns : int
@@ -150,6 +156,14 @@ def write_results(
     if not np.isfinite(t).all():
         raise ValueError("t must be finite")
     n = len(t)
+    estimates = {
+        w: (
+            {**e, "v_over_r": e["ground_speed"]}
+            if "v_over_r" not in e and "ground_speed" in e
+            else e
+        )
+        for w, e in estimates.items()
+    }
     for wheel, est in estimates.items():
         missing = [c for c in REQUIRED_ESTIMATES if c not in est]
         if missing:
@@ -178,8 +192,12 @@ def write_results(
                 arr = pa.array(v.astype(np.float64) if v.dtype.kind != "b" else v)
             cols[c] = arr
             fields.append(pa.field(c, arr.type, metadata={"unit": UNITS.get(c, "")}))
-        table = pa.Table.from_arrays(list(cols.values()), schema=pa.schema(
-            fields, metadata={"time_origin_ns": str(time_origin_ns), "wheel": wheel}))
+        table = pa.Table.from_arrays(
+            list(cols.values()),
+            schema=pa.schema(
+                fields, metadata={"time_origin_ns": str(time_origin_ns), "wheel": wheel}
+            ),
+        )
         p_csv = out / f"estimates_{wheel}.csv"
         pacsv.write_csv(table, p_csv, _csv_options())
         p_pq = out / f"estimates_{wheel}.parquet"
@@ -189,11 +207,17 @@ def write_results(
 
     ev = {w: [_event_dict(e) for e in (events or {}).get(w, [])] for w in estimates}
     p_ev = out / "events.json"
-    p_ev.write_text(json.dumps({
-        "time_origin_ns": int(time_origin_ns),
-        "units": {"start": "s", "end": "s", "peak_alpha": "rad/s"},
-        "wheels": ev,
-    }, indent=2) + "\n")
+    p_ev.write_text(
+        json.dumps(
+            {
+                "time_origin_ns": int(time_origin_ns),
+                "units": {"start": "s", "end": "s", "peak_alpha": "rad/s"},
+                "wheels": ev,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     paths["events"] = p_ev
 
     stamp_ns = int(time_origin_ns) + np.round(t * 1e9).astype(np.int64)
@@ -203,8 +227,7 @@ def write_results(
     with p_mcap.open("wb") as f:
         w = McapWriter(f, compression=CompressionType.ZSTD)
         w.start(profile="ros2", library="traction")
-        schema = w.register_schema(_cdr.WHEEL_SLIP_TYPE, "ros2msg",
-                                   _cdr.WHEEL_SLIP_MSGDEF.encode())
+        schema = w.register_schema(_cdr.WHEEL_SLIP_TYPE, "ros2msg", _cdr.WHEEL_SLIP_MSGDEF.encode())
         msgs: list[tuple[int, int, int, bytes]] = []
         for k, (wheel, est) in enumerate(estimates.items()):
             ch = w.register_channel(f"{topic_prefix}/{wheel}/slip", "cdr", schema)
@@ -216,8 +239,9 @@ def write_results(
         for s, _k, ch, r in msgs:
             seq[ch] = seq.get(ch, -1) + 1
             w.add_message(ch, log_time=s, data=r, publish_time=s, sequence=seq[ch])
-        w.add_metadata("traction", {"time_origin_ns": str(time_origin_ns),
-                                    "wheels": ",".join(estimates)})
+        w.add_metadata(
+            "traction", {"time_origin_ns": str(time_origin_ns), "wheels": ",".join(estimates)}
+        )
         w.finish()
     paths["mcap"] = p_mcap
     return paths
@@ -228,9 +252,11 @@ def _check_run(run: Mapping[str, np.ndarray], robot: RobotConfig) -> tuple[np.nd
     allowed = {"time", "accel.x"} | {f"{w}.{s}" for w in robot.wheel_names for s in _SIGNALS}
     unknown = [k for k in run if k not in allowed and not k.startswith(("truth.", "est."))]
     if unknown:
-        raise ValueError(f"run has unknown keys {unknown}; allowed: time, accel.x, "
-                         f"<wheel>.<{'|'.join(_SIGNALS)}> for wheels {list(robot.wheel_names)}, "
-                         "truth.*, est.*")
+        raise ValueError(
+            f"run has unknown keys {unknown}; allowed: time, accel.x, "
+            f"<wheel>.<{'|'.join(_SIGNALS)}> for wheels {list(robot.wheel_names)}, "
+            "truth.*, est.*"
+        )
     for k in ("time", "accel.x"):
         if k not in run:
             raise ValueError(f"run lacks {k!r}")
@@ -280,8 +306,9 @@ def write_sim_log_csv(path: str | Path, run: Mapping[str, np.ndarray], robot: Ro
                 v = v * robot.wheel_radius
             cols[w.column(s)] = v
     imu = robot.imu
-    cols[imu.columns[imu.forward_signal]] = (np.asarray(run["accel.x"], dtype=np.float64)
-                                             * imu.forward_sign)
+    cols[imu.columns[imu.forward_signal]] = (
+        np.asarray(run["accel.x"], dtype=np.float64) * imu.forward_sign
+    )
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     pacsv.write_csv(pa.table(cols), p, _csv_options())
@@ -356,12 +383,19 @@ def write_sim_log_bag(
         if pos:
             fields["position"] = np.stack(pos, axis=1)
         if all(f"{w.name}.velocity" in run for w in ws):
-            fields["velocity"] = np.stack([
-                np.asarray(run[f"{w.name}.velocity"], dtype=float) * w.sign
-                * (robot.wheel_radius if w.velocity_unit == "m/s" else 1.0) for w in ws], axis=1)
+            fields["velocity"] = np.stack(
+                [
+                    np.asarray(run[f"{w.name}.velocity"], dtype=float)
+                    * w.sign
+                    * (robot.wheel_radius if w.velocity_unit == "m/s" else 1.0)
+                    for w in ws
+                ],
+                axis=1,
+            )
         if all(f"{w.name}.effort" in run for w in ws):
             fields["effort"] = np.stack(
-                [np.asarray(run[f"{w.name}.effort"], dtype=float) * w.sign for w in ws], axis=1)
+                [np.asarray(run[f"{w.name}.effort"], dtype=float) * w.sign for w in ws], axis=1
+            )
         raws = _cdr.encode_joint_state(stamp, [w.joint for w in ws], frame_id=frame_id, **fields)
         streams.append((topic, "sensor_msgs/msg/JointState", raws))
 
@@ -371,8 +405,9 @@ def write_sim_log_bag(
     acc[:, fa] = np.asarray(run["accel.x"], dtype=float) * imu.forward_sign
     if imu.gravity_included:
         acc[:, 2 if fa != 2 else 0] = STANDARD_GRAVITY
-    streams.append((imu.topic, "sensor_msgs/msg/Imu",
-                    _cdr.encode_imu(stamp, acc, frame_id=imu_frame_id)))
+    streams.append(
+        (imu.topic, "sensor_msgs/msg/Imu", _cdr.encode_imu(stamp, acc, frame_id=imu_frame_id))
+    )
     for w in robot.wheels:
         for s, topic in (("voltage", w.voltage_topic), ("current", w.current_topic)):
             if f"{w.name}.{s}" in run:
@@ -382,8 +417,7 @@ def write_sim_log_bag(
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     p = Path(path)
     with Writer(p, version=9, storage_plugin=plugin) as writer:
-        conns = [writer.add_connection(topic, mt, typestore=typestore)
-                 for topic, mt, _ in streams]
+        conns = [writer.add_connection(topic, mt, typestore=typestore) for topic, mt, _ in streams]
         # interleave by time, as a recorder would
         for k in range(n):
             s = int(stamp[k])

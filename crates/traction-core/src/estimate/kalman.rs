@@ -10,6 +10,13 @@
 //! input applied over the interval that ends at this sample (zero-order hold: the
 //! command computed at the *previous* step), and return ω̂, ω̇̂ and the disturbance.
 //!
+//! The gain is the steady-state gain *for the interval since the last measurement*
+//! (the DARE solved for that sampling period, cached): a loop that runs faster
+//! than its wheel-speed sensor (e.g. 100 Hz IMU, 6.5 Hz wheel odometry, NaN in
+//! between) predicts at every step and corrects with the gain that is optimal for
+//! the sensor's own period. A gain computed for every-step measurements would be
+//! far too large for a correction after many predictions, and unstable.
+//!
 //! # Bad input
 //! A NaN/inf speed is a missing measurement: predict only, flag
 //! [`MISSING_MEASUREMENT`](crate::flags::MISSING_MEASUREMENT). A NaN/inf input: the
@@ -143,13 +150,48 @@ struct GainCache<G: Copy> {
     gain: G,
 }
 
-/// Relative change of `dt` above which the steady-state gain is recomputed
-/// (timing jitter below this does not change the gain appreciably).
+/// Relative change of the measurement interval above which the steady-state gain
+/// is recomputed (timing jitter below this does not change the gain appreciably).
 const DT_REGAIN: Real = 0.01;
 
 #[inline]
-fn needs_regain(cached: Real, dt: Real) -> bool {
-    cached.is_nan() || cached <= 0.0 || fabs(dt - cached) > DT_REGAIN * cached
+fn matches(cached: Real, dt: Real) -> bool {
+    cached > 0.0 && fabs(dt - cached) <= DT_REGAIN * cached
+}
+
+/// Two most recent (interval, gain) pairs: a sensor whose period alternates
+/// between two values (6.5 Hz odometry in a 100 Hz loop: 15 or 16 steps) hits
+/// the cache every time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Gains<G: Copy> {
+    slots: [GainCache<G>; 2],
+    next: usize,
+}
+
+impl<G: Copy> Gains<G> {
+    const fn new(zero: G) -> Self {
+        Self {
+            slots: [GainCache {
+                dt: 0.0,
+                gain: zero,
+            }; 2],
+            next: 0,
+        }
+    }
+
+    /// The gain for interval `dt`, computed by `f` on a miss (`None` keeps no entry).
+    #[inline]
+    fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> Option<G>) -> Option<G> {
+        for s in &self.slots {
+            if matches(s.dt, dt) {
+                return Some(s.gain);
+            }
+        }
+        let g = f(dt)?;
+        self.slots[self.next] = GainCache { dt, gain: g };
+        self.next ^= 1;
+        Some(g)
+    }
 }
 
 /// The thesis's modified Kalman filter (eq. 15–22).
@@ -163,7 +205,8 @@ pub struct ModifiedKalman {
     dt_since_err: Real,
     disturbance: Real,
     last_input: Real,
-    cache: GainCache<Real>,
+    gains: Gains<Real>,
+    since_update: Real,
     initialized: bool,
     last: SpeedEstimate,
 }
@@ -180,7 +223,8 @@ impl ModifiedKalman {
             dt_since_err: 0.0,
             disturbance: 0.0,
             last_input: 0.0,
-            cache: GainCache { dt: 0.0, gain: 0.0 },
+            gains: Gains::new(0.0),
+            since_update: 0.0,
             initialized: false,
             last: SpeedEstimate::default(),
         }
@@ -194,12 +238,16 @@ impl ModifiedKalman {
     /// Steady-state discrete gain for step `dt` (eq. 17–18, discretised): the scalar
     /// DARE with φ = e^{a dt}, Q = q·dt, R = noise variance at dt.
     pub fn steady_gain(&self, dt: Real) -> Real {
-        if let Some(l) = self.cfg.gain_override {
+        Self::gain_for(&self.cfg, dt)
+    }
+
+    fn gain_for(cfg: &ModifiedKalmanConfig, dt: Real) -> Real {
+        if let Some(l) = cfg.gain_override {
             return l;
         }
-        let (phi, _) = self.cfg.model.discretize(dt);
-        let r = self.cfg.noise.variance(dt);
-        match dare_scalar(phi, self.cfg.process_noise * dt, r) {
+        let (phi, _) = cfg.model.discretize(dt);
+        let r = cfg.noise.variance(dt);
+        match dare_scalar(phi, cfg.process_noise * dt, r) {
             Some(p) => p / (p + r),
             None => 1.0,
         }
@@ -230,12 +278,7 @@ impl ModifiedKalman {
             self.omega_model = y;
             self.initialized = true;
         }
-        if needs_regain(self.cache.dt, dt) {
-            self.cache = GainCache {
-                dt,
-                gain: self.steady_gain(dt),
-            };
-        }
+        self.since_update += dt;
         let model = self.cfg.model;
         let (a, b) = (model.a(), model.b());
         let (phi, gamma) = model.discretize(dt);
@@ -262,7 +305,14 @@ impl ModifiedKalman {
         let mut innovation = 0.0;
         self.omega = if have_y {
             innovation = y - prior;
-            prior + self.cache.gain * innovation
+            let interval = self.since_update;
+            self.since_update = 0.0;
+            let cfg = self.cfg;
+            let l = self
+                .gains
+                .get(interval, |t| Some(Self::gain_for(&cfg, t)))
+                .unwrap_or(1.0);
+            prior + l * innovation
         } else {
             prior
         };
@@ -367,7 +417,9 @@ pub struct AugmentedKalman {
     cfg: AugmentedKalmanConfig,
     x: [Real; 2],
     last_input: Real,
-    cache: GainCache<[Real; 2]>,
+    gains: Gains<[Real; 2]>,
+    gain: [Real; 2],
+    since_update: Real,
     initialized: bool,
     last: SpeedEstimate,
 }
@@ -379,10 +431,9 @@ impl AugmentedKalman {
             cfg,
             x: [0.0, 0.0],
             last_input: 0.0,
-            cache: GainCache {
-                dt: 0.0,
-                gain: [0.0, 0.0],
-            },
+            gains: Gains::new([0.0, 0.0]),
+            gain: [0.0, 0.0],
+            since_update: 0.0,
             initialized: false,
             last: SpeedEstimate::default(),
         }
@@ -393,9 +444,9 @@ impl AugmentedKalman {
         &self.cfg
     }
 
-    /// The gain in use (after at least one step).
+    /// The gain of the last correction.
     pub fn gain(&self) -> [Real; 2] {
-        self.cache.gain
+        self.gain
     }
 
     /// One filter step.
@@ -422,13 +473,7 @@ impl AugmentedKalman {
             self.x = [y, 0.0];
             self.initialized = true;
         }
-        if needs_regain(self.cache.dt, dt) {
-            // A step size without a Riccati solution keeps the previous gain (the
-            // config was checked at its nominal dt).
-            if let Some(k) = self.cfg.steady_gain(dt) {
-                self.cache = GainCache { dt, gain: k };
-            }
-        }
+        self.since_update += dt;
         let (f, g) = self.cfg.discrete(dt);
         let prior = [
             f[0][0] * self.x[0] + f[0][1] * self.x[1] + g[0] * u,
@@ -437,9 +482,17 @@ impl AugmentedKalman {
         let mut innovation = 0.0;
         self.x = if have_y {
             innovation = y - prior[0];
+            let interval = self.since_update;
+            self.since_update = 0.0;
+            let cfg = self.cfg;
+            // An interval without a Riccati solution keeps the previous gain (the
+            // config was checked at its nominal dt).
+            if let Some(k) = self.gains.get(interval, |t| cfg.steady_gain(t)) {
+                self.gain = k;
+            }
             [
-                prior[0] + self.cache.gain[0] * innovation,
-                prior[1] + self.cache.gain[1] * innovation,
+                prior[0] + self.gain[0] * innovation,
+                prior[1] + self.gain[1] * innovation,
             ]
         } else {
             prior
@@ -476,6 +529,88 @@ impl SpeedFilter {
         match self {
             SpeedFilter::Modified(f) => f.step(m, dt),
             SpeedFilter::Augmented(f) => f.step(m, dt),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn filters(model: WheelModel, noise: SpeedNoise) -> [SpeedFilter; 2] {
+        [
+            SpeedFilter::Augmented(AugmentedKalman::new(
+                AugmentedKalmanConfig::new(model, noise, 1.0, 2e5, 0.01).unwrap(),
+            )),
+            SpeedFilter::Modified(ModifiedKalman::new(
+                ModifiedKalmanConfig::new(model, noise, 50.0, 30.0, None).unwrap(),
+            )),
+        ]
+    }
+
+    /// A wheel speed sampled every 15th step (6.5 Hz odometry in a 100 Hz loop)
+    /// must not destabilise the filter: the gain is the one for the real interval.
+    #[test]
+    fn sparse_measurements_stay_bounded() {
+        let noise = SpeedNoise {
+            angle_std: 0.0,
+            speed_std: 0.05,
+        };
+        for model in [
+            WheelModel::kinematic(),
+            WheelModel::new(1e-3, 0.04, 0.117).unwrap(),
+        ] {
+            for mut f in filters(model, noise) {
+                let mut worst: Real = 0.0;
+                for k in 0..3000 {
+                    let t = k as Real * 0.01;
+                    let truth = 3.0 * crate::math::sin(0.5 * t);
+                    let y = if k % 15 == 0 { truth } else { Real::NAN };
+                    let o = f.step(
+                        SpeedMeasurement {
+                            omega: y,
+                            input: 0.0,
+                        },
+                        0.01,
+                    );
+                    if k > 100 {
+                        worst = worst.max(fabs(o.omega - truth));
+                    }
+                }
+                assert!(worst < 1.0, "{model:?}: max error {worst}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_dt_holds_and_nan_is_missing() {
+        let noise = SpeedNoise::encoder(4096.0);
+        for mut f in filters(WheelModel::new(1e-3, 0.04, 0.117).unwrap(), noise) {
+            let a = f.step(
+                SpeedMeasurement {
+                    omega: 1.0,
+                    input: 2.0,
+                },
+                0.01,
+            );
+            let b = f.step(
+                SpeedMeasurement {
+                    omega: 5.0,
+                    input: 2.0,
+                },
+                0.0,
+            );
+            assert_eq!(b.flags, BAD_DT);
+            assert_eq!(a.omega, b.omega);
+            let c = f.step(
+                SpeedMeasurement {
+                    omega: Real::NAN,
+                    input: Real::INFINITY,
+                },
+                0.01,
+            );
+            assert!(c.flags & MISSING_MEASUREMENT != 0 && c.flags & MISSING_INPUT != 0);
+            assert!(c.omega.is_finite());
         }
     }
 }

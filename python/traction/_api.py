@@ -1,0 +1,290 @@
+"""The public Python API over the native core (see ``traction.__doc__``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from traction import _native
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario or configuration is invalid; the message names the field and range."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Attributes
+    ----------
+    text : str
+        The TOML text as given.
+    resolved : dict
+        Every field with its value after defaults (the JSON the core returns).
+    source : str
+        Where it came from (a path or ``"<text>"``).
+    """
+
+    text: str
+    resolved: dict
+    source: str = "<text>"
+
+    @property
+    def name(self) -> str:
+        """The scenario's ``name`` field."""
+        return str(self.resolved.get("name", "scenario"))
+
+    def with_overrides(self, toml_fragment: str) -> Scenario:
+        """A new scenario with ``toml_fragment`` merged over this one.
+
+        The fragment is TOML (e.g. ``"[tether]\\nenabled = false"``); its tables
+        replace the same keys of this scenario.
+        """
+        merged = _deep_merge(self.resolved, _parse_toml(toml_fragment))
+        return load_scenario(_to_toml(merged), source=f"{self.source}+override")
+
+
+def _parse_toml(text: str) -> dict:
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"toml: {exc}") from None
+
+
+def _deep_merge(base: Mapping, over: Mapping) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _to_toml(d: Mapping, prefix: str = "") -> str:
+    """Minimal TOML writer for the resolved scenario (tables, scalars, arrays)."""
+    lines: list[str] = []
+    tables: list[tuple[str, Mapping]] = []
+    for k, v in d.items():
+        if v is None:
+            continue
+        if isinstance(v, Mapping):
+            tables.append((k, v))
+        else:
+            lines.append(f"{k} = {json.dumps(v)}")
+    out = "\n".join(lines)
+    for k, v in tables:
+        name = f"{prefix}.{k}" if prefix else k
+        out += f"\n[{name}]\n" + _to_toml(v, name)
+    return out
+
+
+def load_scenario(path_or_text: str | os.PathLike, source: str | None = None) -> Scenario:
+    """Parse and validate a scenario.
+
+    Parameters
+    ----------
+    path_or_text : str or path-like
+        A path to a ``.toml`` file, the name of a shipped scenario (``"carpet"``,
+        ``"sand"``, ``"carpet_free"``, …, looked up in ``scenarios/``), or TOML text.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, wrong type, out-of-range value (the message names the field and
+        the allowed range), a plant step too large for the contact stiffness, or a
+        missing file.
+    """
+    text, src = _read_source(path_or_text)
+    try:
+        resolved = json.loads(_native.validate_scenario(text))
+    except ValueError as exc:
+        raise ScenarioError(f"{src}: {exc}") from None
+    return Scenario(text=text, resolved=resolved, source=source or src)
+
+
+def _read_source(path_or_text: str | os.PathLike) -> tuple[str, str]:
+    if isinstance(path_or_text, os.PathLike):
+        p = Path(path_or_text)
+    else:
+        s = str(path_or_text)
+        if "\n" in s or "=" in s:
+            return s, "<text>"
+        p = Path(s)
+        if not p.suffix and not p.exists():
+            p = SCENARIO_DIR / f"{s}.toml"
+    if not p.is_file():
+        shipped = sorted(q.stem for q in SCENARIO_DIR.glob("*.toml"))
+        raise ScenarioError(f"{p}: no such scenario file (shipped scenarios: {', '.join(shipped)})")
+    return p.read_text(encoding="utf-8"), str(p)
+
+
+def _as_scenario(s: Scenario | str | os.PathLike) -> Scenario:
+    return s if isinstance(s, Scenario) else load_scenario(s)
+
+
+def simulate(scenario: Scenario | str | os.PathLike, seed: int = 0) -> dict[str, np.ndarray]:
+    """Simulate one run.
+
+    Parameters
+    ----------
+    scenario : Scenario, path or TOML text
+    seed : int
+        Seed of every random draw (sensor bias, noise, vibration); the same seed
+        gives the same run.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (n,)
+        Columns at the control rate: ``time`` [s]; what a robot logs
+        (``accel.x`` [m/s²], ``<wheel>.counts``, ``<wheel>.position`` [rad],
+        ``<wheel>.voltage`` [V], ``<wheel>.omega_meas`` [rad/s]); ground truth
+        ``truth.*`` (``x`` [m], ``v`` [m/s], ``tether_force`` [N], ``pitch`` [rad],
+        per wheel ``omega``, ``ground_speed`` (v/r), ``alpha`` [rad/s], ``lambda``,
+        ``kappa``, ``contact_slip``, ``mu``, ``force`` [N], ``past_peak`` (0/1));
+        and the estimates of both filter variants
+        ``est.<augmented|modified>.<wheel>.<omega|ground_speed|alpha|alpha_dot|
+        disturbance|state|flags>``. Wheels are ``right`` and ``left``.
+    """
+    sc = _as_scenario(scenario)
+    return _native.simulate(sc.text, int(seed))
+
+
+def simulate_many(
+    scenario: Scenario | str | os.PathLike,
+    seeds: Iterable[int],
+    progress: bool = False,
+    desc: str | None = None,
+    jobs: int | None = None,
+) -> list[dict[str, np.ndarray]]:
+    """Simulate one scenario for several seeds in parallel (all cores by default).
+
+    Parameters
+    ----------
+    scenario : Scenario, path or TOML text
+    seeds : iterable of int
+    progress : bool
+        Show a progress bar (tqdm) on stderr.
+    desc : str, optional
+        Label of the progress bar.
+    jobs : int, optional
+        Worker threads (the native code releases the GIL); default: CPU count.
+
+    Returns
+    -------
+    list of dict
+        One :func:`simulate` result per seed, in the order of ``seeds``.
+    """
+    sc = _as_scenario(scenario)
+    seeds = [int(s) for s in seeds]
+    workers = jobs or os.cpu_count() or 1
+    with ThreadPoolExecutor(max_workers=workers) as ex:
+        futures = [ex.submit(_native.simulate, sc.text, s) for s in seeds]
+        if progress:
+            from tqdm import tqdm
+
+            for _ in tqdm(futures, desc=desc or sc.name, unit="run", leave=False):
+                _.result()
+        return [f.result() for f in futures]
+
+
+def magic_formula(slip: np.ndarray | float, b: float, c: float, d: float, e: float) -> np.ndarray:
+    """Pacejka's Magic Formula μ = D sin(C atan(Bκ − E(Bκ − atan Bκ))) (thesis eq. 1).
+
+    Parameters
+    ----------
+    slip : array_like
+        Longitudinal slip κ [-].
+    b, c, d, e : float
+        Stiffness (0, 100], shape (0, 2), peak (0, 3] and curvature [−10, 1] factors.
+
+    Returns
+    -------
+    ndarray
+        Friction coefficient μ [-], same shape as ``slip``.
+    """
+    k = np.asarray(slip, dtype=np.float64)
+    try:
+        out = _native.magic_formula(b, c, d, e, np.ascontiguousarray(k.ravel()))
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    return out.reshape(k.shape)
+
+
+def magic_formula_peak(b: float, c: float, d: float, e: float) -> tuple[float, float]:
+    """Slip κ_peak and friction μ_peak at the Magic Formula's peak."""
+    try:
+        return _native.magic_formula_peak(b, c, d, e)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def estimate(
+    config: Mapping | str,
+    t: np.ndarray,
+    omega: np.ndarray,
+    input: np.ndarray | None = None,
+    accel: np.ndarray | None = None,
+    pitch: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Run one wheel's estimation chain (filter → α̂, α̇̂ → detector) over a log.
+
+    Parameters
+    ----------
+    config : dict or JSON str
+        ``wheel_radius`` [m], ``model`` (``inertia`` [kg·m²], ``damping`` [N·m·s/rad],
+        ``input_gain`` [N·m per input unit]) or None, and optional ``filter``,
+        ``accel``, ``detector`` tables (same keys as a scenario's ``[estimator]``).
+    t : ndarray, shape (n,)
+        Time [s], increasing (a non-increasing step is flagged and held).
+    omega : ndarray, shape (n,)
+        Measured wheel speed [rad/s]; NaN where there is no sample.
+    input : ndarray, optional
+        Input applied over the interval ending at each sample (V, A or N·m, as the
+        model's ``input_gain``); NaN = unknown.
+    accel : ndarray, optional
+        Forward specific force [m/s²] (gravity included); NaN = missing.
+    pitch : ndarray, optional
+        Pitch [rad] to remove g·sin(pitch); NaN/None = unknown.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``omega_hat``, ``ground_speed`` (v̂/r), ``alpha``, ``alpha_dot``,
+        ``disturbance``, ``accel``, ``velocity``, ``state``, ``flags``, ``omega_meas``.
+    """
+    cfg = config if isinstance(config, str) else json.dumps(config)
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    n = t.shape[0]
+
+    def col(a: np.ndarray | None) -> np.ndarray:
+        if a is None:
+            return np.full(n, np.nan)
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        if a.shape != (n,):
+            raise ValueError(f"array of shape {a.shape}, expected ({n},) like t")
+        return a
+
+    try:
+        return _native.estimate_offline(
+            cfg, t, col(omega), col(input), col(accel), None if pitch is None else col(pitch)
+        )
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
