@@ -168,22 +168,44 @@ def run_demo(out: Path, seeds: range | list[int] = range(11), progress: bool = T
             ],
             "mean": M.aggregate(per_run),
         }
-    # The default filter is the one with the lower α̂ RMSE during grip (all runs, both wheels).
-    rmse = {}
-    for v in M.VARIANTS:
-        vals = [
-            w[v]["alpha_rmse_rad_s"]
-            for name in ("carpet", "sand", "carpet_free")
-            for r in summary["scenarios"][name]["runs"]
-            for w in r["wheels"].values()
-        ]
-        rmse[v] = float(np.mean(vals))
-    best = min(rmse, key=rmse.get)
-    other = max(rmse, key=rmse.get)
+    # Which filter measures better: α̂ and α̇̂ RMSE during grip over all runs and
+    # wheels, each relative to the two variants' mean, summed (α̂ alone barely
+    # separates them: both share v̂ from the accelerometer).
+    errs: dict[str, dict[str, float]] = {}
+    for key in ("alpha_rmse_rad_s", "alpha_dot_rmse_rad_s2", "omega_rmse_rad_s"):
+        for v in M.VARIANTS:
+            vals = [
+                w[v][key]
+                for name in ("carpet", "sand", "carpet_free")
+                for r in summary["scenarios"][name]["runs"]
+                for w in r["wheels"].values()
+            ]
+            errs.setdefault(key, {})[v] = float(np.mean(vals))
+    score = {
+        v: sum(
+            errs[k][v] / np.mean(list(errs[k].values()))
+            for k in ("alpha_rmse_rad_s", "alpha_dot_rmse_rad_s2")
+        )
+        for v in M.VARIANTS
+    }
+    best = min(score, key=score.get)
+    other = max(score, key=score.get)
+    rmse = errs["alpha_rmse_rad_s"]
     summary["filter_comparison"] = {
-        "alpha_rmse_grip_rad_s": rmse,
+        "grip_rmse": errs,
+        "score": score,
         "better": best,
-        "improvement_percent": 100.0 * (rmse[other] - rmse[best]) / rmse[other],
+        "alpha_rmse_improvement_percent": 100.0 * (rmse[other] - rmse[best]) / rmse[other],
+        "alpha_dot_rmse_improvement_percent": 100.0
+        * (errs["alpha_dot_rmse_rad_s2"][other] - errs["alpha_dot_rmse_rad_s2"][best])
+        / errs["alpha_dot_rmse_rad_s2"][other],
+        "omega_rmse_improvement_percent": 100.0
+        * (errs["omega_rmse_rad_s"][other] - errs["omega_rmse_rad_s"][best])
+        / errs["omega_rmse_rad_s"][other],
+        "carpet_t1_s": {
+            v: summary["scenarios"]["carpet"]["mean"]["wheels"]["right"][v]["t1"]["mean"]
+            for v in M.VARIANTS
+        },
         "configured_default": load_scenario("carpet").resolved["estimator"]["filter"]["variant"],
     }
     text = []
@@ -200,10 +222,20 @@ def run_demo(out: Path, seeds: range | list[int] = range(11), progress: bool = T
     summary["tables"] = tables
     summary["sand_tilt"] = _sand_tilt(all_runs["sand"], best)
     fc = summary["filter_comparison"]
+    e = fc["grip_rmse"]
     text.append(
-        f"\nfilters: α̂ RMSE during grip — augmented {rmse['augmented']:.3f} rad/s, "
-        f"modified {rmse['modified']:.3f} rad/s → {best} is better by "
-        f"{fc['improvement_percent']:.0f} % (configured default: {fc['configured_default']})"
+        "\nfilters (RMSE during grip, all runs and wheels): "
+        f"α̂ augmented {e['alpha_rmse_rad_s']['augmented']:.3f} / modified "
+        f"{e['alpha_rmse_rad_s']['modified']:.3f} rad/s; "
+        f"α̇̂ {e['alpha_dot_rmse_rad_s2']['augmented']:.2f} / "
+        f"{e['alpha_dot_rmse_rad_s2']['modified']:.2f} rad/s²; "
+        f"ω̂ {e['omega_rmse_rad_s']['augmented']:.4f} / {e['omega_rmse_rad_s']['modified']:.4f} "
+        f"rad/s; carpet t1 {fc['carpet_t1_s']['augmented']:.2f} / "
+        f"{fc['carpet_t1_s']['modified']:.2f} s\n"
+        f"  → {best} measures better (α̂ by {fc['alpha_rmse_improvement_percent']:.1f} %, "
+        f"α̇̂ by {fc['alpha_dot_rmse_improvement_percent']:.0f} %, ω̂ by "
+        f"{fc['omega_rmse_improvement_percent']:.1f} %); configured default: "
+        f"{fc['configured_default']}"
     )
     figs = []
     for name, first in (("carpet", 12), ("sand", 17)):

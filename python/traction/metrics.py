@@ -12,7 +12,8 @@ Definitions (all times in s, from the start of the run):
   warning: the thesis's N starts while α rises steeply, before the peak).
 * **false alarm** — detected time outside every true interval.
 * **α̂ RMSE during grip** — over samples after the accelerometer's bias window
-  where the truth is not past the peak.
+  where the truth is not past the peak (likewise ω̂, and α̇̂ against the numerical
+  derivative of the true α).
 * **steady** values — means over the last :data:`STEADY_WINDOW` of the run.
 """
 
@@ -82,6 +83,7 @@ def wheel_metrics(
     before = t < (t1 if t1 is not None else math.inf)
     after = t > (t2 if t2 is not None else math.inf)
     omega_hat = run[f"{pre}.omega"]
+    alpha_dot_true = np.gradient(alpha, t) if t.size > 1 else np.zeros_like(alpha)
     return {
         "detected_intervals": det_iv,
         "true_intervals": true_iv,
@@ -93,6 +95,11 @@ def wheel_metrics(
         "alpha_rmse_rad_s": rmse,
         "omega_rmse_rad_s": float(
             np.sqrt(np.mean((omega_hat[grip] - run[f"truth.{wheel}.omega"][grip]) ** 2))
+        )
+        if grip.any()
+        else None,
+        "alpha_dot_rmse_rad_s2": float(
+            np.sqrt(np.mean((run[f"{pre}.alpha_dot"][grip] - alpha_dot_true[grip]) ** 2))
         )
         if grip.any()
         else None,
@@ -152,6 +159,7 @@ def aggregate(runs_metrics: list[dict]) -> dict:
         "false_alarm_s",
         "alpha_rmse_rad_s",
         "omega_rmse_rad_s",
+        "alpha_dot_rmse_rad_s2",
         "max_alpha_before_t1",
         "pure_slip_error_after_t2",
     )

@@ -11,10 +11,13 @@ documented discretisation, *not* from the Rust code paths, and never calling
 * Modified Kalman filter (eq. 15-22): open-loop model w_m on u; disturbance observer
   d = de/dt - a e (e = y - w_m), its derivative taken over the time since the last
   valid error and low-passed with 1 - e^{-wq dt}; prediction phi w + gamma (b u + d);
-  scalar steady-state gain from the DARE with Q = q dt.
+  scalar steady-state gain from the DARE with Q = q T, R = R(T).
 * Augmented filter [w, d]: F = [[phi, gamma], [0, 1]], G = [gamma b, 0],
   Q = [[qw dt + qd dt^3/3, qd dt^2/2], [qd dt^2/2, qd dt]], gain from
   ``scipy.linalg.solve_discrete_are``.
+* Both filters correct with the steady-state gain *for the measurement interval* T
+  (the time since the last valid speed sample, kalman.rs module doc): the DARE is
+  solved with F(T), Q(T), R(T); with a sample at every step T = dt.
 * Accelerometer: mean over the bias window (robot at rest), first-order low-pass,
   trapezoidal integration to v.
 * alpha = w_hat - v_hat/r, alpha_dot = w_dot_hat - a_hat/r, w_dot_hat = a w_hat + b u + d_hat.
@@ -26,11 +29,44 @@ a NaN/inf acceleration holds v, dt <= 0 holds every state.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+
+
+def _single_threaded_blas() -> None:
+    """Run OpenBLAS on one thread in this process.
+
+    The oracle solves thousands of 2x2/4x4 problems; a threaded OpenBLAS on a loaded
+    2-core machine makes each ``solve_discrete_are`` ~20x slower (thread wake-ups),
+    which would blow the test-time budget. Best effort: silently does nothing if the
+    libraries are not found."""
+    try:
+        with open("/proc/self/maps") as f:
+            libs = {line.split()[-1] for line in f if "openblas" in line.lower()}
+    except OSError:
+        return
+    names = (
+        "openblas_set_num_threads",
+        "scipy_openblas_set_num_threads",
+        "scipy_openblas_set_num_threads64_",
+    )
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in names:
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(1)
+                break
+
+
+_single_threaded_blas()
 
 G0 = 9.80665  # standard gravity [m/s^2]
 
@@ -186,7 +222,7 @@ def modified_filter(
     )
     w = wm = d = e_prev = 0.0
     e_valid = init = False
-    since = 0.0
+    since = since_meas = 0.0
     u_last = 0.0
     last = (0.0, 0.0, 0.0)
     for k in range(n):
@@ -211,6 +247,7 @@ def modified_filter(
         phi, gamma = model.zoh(dt)
         wm = phi * wm + gamma * b * uk
         since += dt
+        since_meas += dt
         if have:
             e = y - wm
             if e_valid:
@@ -218,7 +255,11 @@ def modified_filter(
                 d += (1.0 - math.exp(-cutoff * since)) * (raw - d)
             e_prev, e_valid, since = e, True, 0.0
         prior = phi * w + gamma * (b * uk + d)
-        w = prior + gain_of(dt) * (y - prior) if have else prior
+        if have:
+            w = prior + gain_of(since_meas) * (y - prior)
+            since_meas = 0.0
+        else:
+            w = prior
         last = (w, a * w + b * uk + d, d)
         out_w[k], out_wd[k], out_d[k] = last
         flags[k] = fl
@@ -234,6 +275,7 @@ def augmented_filter(dts, omega, u, model: Model, angle_noise, speed_noise, qw=1
     gain_of = _GainMemo(lambda dt: augmented_gain(model, angle_noise, speed_noise, qw, qd, dt))
     x = np.zeros(2)
     init = False
+    since_meas = 0.0
     u_last = 0.0
     last = (0.0, 0.0, 0.0)
     for k in range(n):
@@ -255,9 +297,14 @@ def augmented_filter(dts, omega, u, model: Model, angle_noise, speed_noise, qw=1
         if not init and have:
             x = np.array([y, 0.0])
             init = True
+        since_meas += dt
         f, g, _ = augmented_matrices(model, qw, qd, dt)
         prior = f @ x + g * uk
-        x = prior + gain_of(dt) * (y - prior[0]) if have else prior
+        if have:
+            x = prior + gain_of(since_meas) * (y - prior[0])
+            since_meas = 0.0
+        else:
+            x = prior
         last = (float(x[0]), a * float(x[0]) + b * uk + float(x[1]), float(x[1]))
         out_w[k], out_wd[k], out_d[k] = last
         flags[k] = fl

@@ -62,7 +62,7 @@ pub struct DetectorConfig {
     pub release_hold: Real,
     /// Time constant of the low-pass on α̇̂ before it is compared with the rate
     /// thresholds [s], [0, 10]; 0 = none. The thesis judges the *time average* of
-    /// α̇ (Sec. 3.7.2): a raw α̇̂ carries the accelerometer's vibration. Default 0.1.
+    /// α̇ (Sec. 3.7.2): a raw α̇̂ carries the accelerometer's vibration. Default 0.05.
     pub rate_time_constant: Real,
 }
 
@@ -78,7 +78,7 @@ impl Default for DetectorConfig {
             pure_slip_hold: 0.1,
             release_slip: 0.3,
             release_hold: 0.2,
-            rate_time_constant: 0.1,
+            rate_time_constant: 0.05,
         }
     }
 }

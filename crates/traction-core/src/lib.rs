@@ -35,6 +35,7 @@ pub mod error;
 pub mod estimate;
 pub mod flags;
 pub mod math;
+pub mod pipeline;
 pub mod tire;
 
 pub use error::ConfigError;

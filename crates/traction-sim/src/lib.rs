@@ -7,6 +7,7 @@
 #![forbid(unsafe_code)]
 
 pub mod batch;
+pub mod control;
 pub mod estimator;
 pub mod plant;
 pub mod run;

@@ -137,7 +137,7 @@ impl Plant {
             v: 0.0,
             accel: 0.0,
             sinkage: 0.0,
-            tether_force: 0.0,
+            tether_force: preload,
             mass: s.robot.mass,
             radius: s.robot.wheel_radius,
             sigma: s.surface.relaxation_length,

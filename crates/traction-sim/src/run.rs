@@ -7,7 +7,7 @@ use crate::scenario::{Scenario, ScenarioError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use traction_core::control::tracker::{SpeedTracker, TrackerConfig, TrackerInput};
+use crate::control::{ControlInput, ControlOutput};
 use traction_core::detect::TractionDetector;
 use traction_core::estimate::accel::{AccelConditioner, AccelSample};
 use traction_core::estimate::kalman::{SpeedMeasurement, SpeedNoise};
@@ -97,8 +97,33 @@ fn column_names() -> Vec<String> {
             }
         }
     }
+    // Controller signals (crate::control::ControlOutput), per wheel.
+    for w in WHEELS {
+        for c in CONTROL_COLUMNS {
+            n.push(format!("ctrl.{w}.{c}"));
+        }
+    }
     n
 }
+
+/// Per-wheel controller columns `ctrl.<wheel>.<name>` (see
+/// [`crate::control::ControlOutput`]): tracker torque τ [N·m], traction correction
+/// ν [N·m], applied torque φ [N·m], sliding variable s [rad/s], robust gain β
+/// [N·m], λ̂ [-], w (or λ̂ − λ* for the slip-ratio baseline), the slip
+/// neighbourhood for the current |τ| [rad/s], the thesis's eq. 51 bound [rad/s],
+/// flags.
+pub const CONTROL_COLUMNS: [&str; 10] = [
+    "tracker_torque",
+    "nu",
+    "torque",
+    "s",
+    "beta",
+    "lambda",
+    "w",
+    "bound",
+    "bound_thesis",
+    "flags",
+];
 
 /// Sensor models (encoder quantisation, accelerometer with bias, noise, vibration,
 /// tilt, a foam mount low-pass, resolution and range).
@@ -205,16 +230,12 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
         chains.push([mk()?, mk()?]);
     }
     let mut accel = AccelConditioner::new(s.estimator.accel_config()?);
-    let gains = [&s.controller.right, &s.controller.left];
-    let mut trackers = [0, 1].map(|i| {
-        SpeedTracker::new(TrackerConfig {
-            kp: gains[i].kp,
-            ki: gains[i].ki,
-            feedforward: model.damping / model.input_gain,
-            inertia_feedforward: 0.0,
-            voltage_limit: s.motor.voltage_limit,
-        })
-    });
+    let mut controllers = crate::control::build(s)?;
+    // The filter variant the controllers use (`estimator.filter.variant`).
+    let ctrl_variant = Variant::ALL
+        .iter()
+        .position(|v| *v == s.estimator.filter.variant)
+        .unwrap_or(0);
     let names = column_names();
     let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(n_steps); names.len()];
     let q = 2.0 * std::f64::consts::PI / sensors.cpr;
@@ -256,21 +277,25 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                 );
             }
         }
-        // --- control
+        // --- control (crate::control: tracker τ + traction ν → voltage)
         let (th_r, om_r, ac_r) = s.reference.at(t);
         let mut u_cmd = [0.0; 2];
+        let mut ctrl = [ControlOutput::default(); 2];
         for i in 0..2 {
-            u_cmd[i] = trackers[i]
-                .step(
-                    TrackerInput {
-                        theta: counts[i] * q,
-                        theta_ref: th_r,
-                        omega_ref: om_r,
-                        accel_ref: ac_r,
-                    },
-                    tc,
-                )
-                .voltage;
+            let e = &est[ctrl_variant][i].slip;
+            ctrl[i] = controllers[i].step(
+                ControlInput {
+                    theta: counts[i] * q,
+                    omega: e.omega,
+                    ground_speed: e.ground_speed,
+                    alpha: e.alpha,
+                    theta_ref: th_r,
+                    omega_ref: om_r,
+                    accel_ref: ac_r,
+                },
+                tc,
+            );
+            u_cmd[i] = ctrl[i].voltage;
         }
         // --- record (truth at t, before the new command acts)
         row.clear();
@@ -325,6 +350,20 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                     (o.slip.flags | o.detector.flags) as f64,
                 ]);
             }
+        }
+        for c in &ctrl {
+            row.extend_from_slice(&[
+                c.tracker_torque,
+                c.nu,
+                c.torque,
+                c.s,
+                c.beta,
+                c.lambda,
+                c.w,
+                c.bound,
+                c.bound_thesis,
+                c.flags as f64,
+            ]);
         }
         for (c, v) in cols.iter_mut().zip(row.iter()) {
             c.push(*v);

@@ -84,6 +84,7 @@ K_t N / R_m; current: K_t N; effort: 1 (JointState effort is the joint torque).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import re
@@ -108,6 +109,7 @@ __all__ = [
     "MotorConfig",
     "RobotConfig",
     "WheelConfig",
+    "dumps_toml",
     "load_robot",
     "parse_robot",
 ]
@@ -439,6 +441,15 @@ class RobotConfig:
     max_wheel_speed: float = 100.0
     name: str = ""
     source: str = "<dict>"
+    document: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def to_toml(self) -> str:
+        """The ROBOT.toml this config was parsed from (:func:`dumps_toml` of ``document``).
+
+        Loading the text again gives an equal :class:`RobotConfig`.
+        """
+        head = f"# ROBOT.toml{' of ' + self.name if self.name else ''} (see traction.logs.robot)\n"
+        return head + dumps_toml(self.document)
 
     @property
     def wheel_names(self) -> tuple[str, ...]:
@@ -734,7 +745,58 @@ def parse_robot(data: Mapping[str, Any], source: str = "<dict>") -> RobotConfig:
         max_wheel_speed=vmax,  # type: ignore[arg-type]
         name=name,
         source=source,
+        document=copy.deepcopy(dict(data)),
     )
+
+
+def _toml_value(v: Any, where: str) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise RobotConfigError(f"{where} = {v!r}: not representable in ROBOT.toml")
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x, where) for x in v) + "]"
+    raise RobotConfigError(f"{where} = {v!r}: not representable in ROBOT.toml")
+
+
+def dumps_toml(doc: Mapping[str, Any]) -> str:
+    """A minimal TOML writer for ROBOT.toml documents.
+
+    Scalars (bool, int, float, str), arrays of scalars, tables, nested tables and
+    arrays of tables (``[[wheels]]``) are supported; ``tomllib.loads`` of the result
+    equals ``doc``.
+    """
+    out: list[str] = []
+
+    def emit(table: Mapping[str, Any], prefix: str) -> None:
+        scalars = [(k, v) for k, v in table.items() if not isinstance(v, (Mapping, list))]
+        scalars += [
+            (k, v)
+            for k, v in table.items()
+            if isinstance(v, list) and not any(isinstance(x, Mapping) for x in v)
+        ]
+        for k, v in scalars:
+            out.append(f"{k} = {_toml_value(v, f'{prefix}{k}')}")
+        for k, v in table.items():
+            name = f"{prefix}{k}"
+            if isinstance(v, Mapping):
+                out.append("")
+                out.append(f"[{name}]")
+                emit(v, name + ".")
+            elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
+                for item in v:
+                    out.append("")
+                    out.append(f"[[{name}]]")
+                    emit(item, name + ".")
+
+    emit(doc, "")
+    return "\n".join(out).lstrip("\n") + "\n"
 
 
 def load_robot(path: str | Path) -> RobotConfig:

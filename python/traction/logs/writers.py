@@ -17,8 +17,11 @@ Simulated runs (:func:`write_sim_log_csv`, :func:`write_sim_log_bag`): a run is 
 dict of 1-D arrays at the controller rate: ``time`` [s], ``accel.x`` [m/s²,
 measured, forward, gravity included], per wheel ``<w>.position`` [rad],
 ``<w>.counts``, ``<w>.voltage`` [V] (optionally ``<w>.velocity`` [rad/s],
-``<w>.current`` [A], ``<w>.effort`` [N·m]); keys starting with ``truth.`` or ``est.``
-are ignored. They are written in the robot's frame conventions (column names,
+``<w>.current`` [A], ``<w>.effort`` [N·m]); every other key (``truth.*``, ``est.*``, ``ctrl.*``, ``<w>.omega_meas``,
+... : what :func:`traction.simulate` adds) is ignored. Next to the log they write the ROBOT.toml that reads it back
+(:func:`robot_toml_path`: ``run.csv`` -> ``run.robot.toml``). :func:`sim_robot_config`
+is the RobotConfig of a scenario's simulated robot, equivalent to the simulator's own
+estimator, so analysing its log reproduces the in-simulation estimates. They are written in the robot's frame conventions (column names,
 topics, joint names, signs, forward axis from ROBOT.toml), so reading them back
 through the same ROBOT.toml gives the run's values.
 """
@@ -43,6 +46,9 @@ __all__ = [
     "write_results",
     "write_sim_log_bag",
     "write_sim_log_csv",
+    "robot_toml_path",
+    "sim_robot_config",
+    "sim_robot_document",
 ]
 
 #: Columns every wheel's estimates must have (they fill the MCAP message).
@@ -250,12 +256,19 @@ def write_results(
 # --------------------------------------------------------------------------- sim logs
 def _check_run(run: Mapping[str, np.ndarray], robot: RobotConfig) -> tuple[np.ndarray, int]:
     allowed = {"time", "accel.x"} | {f"{w}.{s}" for w in robot.wheel_names for s in _SIGNALS}
-    unknown = [k for k in run if k not in allowed and not k.startswith(("truth.", "est."))]
+    # Everything else the simulator records (truth.*, est.*, ctrl.*, ref.*, tether.*,
+    # <wheel>.omega_meas) is not what a robot logs and is ignored; a robot signal of a
+    # wheel that is not in ROBOT.toml is a mistake (a typo in a wheel name).
+    unknown = [
+        k
+        for k in run
+        if k not in allowed and k.count(".") == 1 and k.split(".")[1] in _SIGNALS
+    ]
     if unknown:
         raise ValueError(
             f"run has unknown keys {unknown}; allowed: time, accel.x, "
-            f"<wheel>.<{'|'.join(_SIGNALS)}> for wheels {list(robot.wheel_names)}, "
-            "truth.*, est.*"
+            f"<wheel>.<{'|'.join(_SIGNALS)}> for wheels {list(robot.wheel_names)} "
+            "(other keys such as truth.*, est.* are ignored)"
         )
     for k in ("time", "accel.x"):
         if k not in run:
@@ -263,12 +276,108 @@ def _check_run(run: Mapping[str, np.ndarray], robot: RobotConfig) -> tuple[np.nd
     t = np.asarray(run["time"], dtype=np.float64)
     n = len(t)
     for k, v in run.items():
-        if not k.startswith(("truth.", "est.")) and np.shape(v) != (n,):
+        if k in allowed and np.shape(v) != (n,):
             raise ValueError(f"run[{k!r}] has shape {np.shape(v)}, expected ({n},)")
     for w in robot.wheel_names:
         if not any(f"{w}.{s}" in run for s in ("position", "counts", "velocity")):
             raise ValueError(f"run has no position, counts or velocity for wheel {w!r}")
     return t, n
+
+
+def robot_toml_path(log_path: str | Path) -> Path:
+    """Where the sim log writers put the ROBOT.toml that reads a log back.
+
+    ``run_log.csv`` -> ``run_log.robot.toml``; bag directory ``run_bag`` ->
+    ``run_bag.robot.toml`` (next to it).
+    """
+    p = Path(log_path)
+    stem = p.name[: -len(p.suffix)] if p.suffix in (".csv", ".mcap", ".db3") else p.name
+    return p.with_name(stem + ".robot.toml")
+
+
+def _write_robot(log_path: Path, robot: RobotConfig) -> None:
+    if robot.document:
+        robot_toml_path(log_path).write_text(robot.to_toml(), encoding="utf-8")
+
+
+def sim_robot_document(resolved: Mapping[str, Any]) -> dict[str, Any]:
+    """The ROBOT.toml (as a dict) of the simulated robot of a scenario.
+
+    Equivalent to the simulator's own in-loop estimator (crates/traction-sim/src/run.rs),
+    so that analysing a log of the run (:func:`write_sim_log_csv`,
+    :func:`write_sim_log_bag`) reproduces the run's ``est.<variant>.*`` columns:
+
+    * wheels ``right`` and ``left``, positions from ``<wheel>.position`` (counts x 2π/cpr);
+    * ``robot.counts_per_rev`` = ``sensors.encoder.counts_per_rev``;
+      ``estimator.filter.angle_noise`` = (2π/cpr)/√12 as in the simulator, unless the
+      scenario sets it;
+    * motor input = the voltage, ``input_alignment = "previous"`` (the simulator feeds
+      the voltage applied over the interval ending at each sample); the model is the
+      controller's, with ``controller.model_error``: J = inertia·(1 + e_J),
+      B = (viscous + torque_per_volt·back_emf)·(1 + e_B), G = torque_per_volt·(1 + e_K);
+    * ``calibration.stationary_window`` = ``estimator.accel.bias_window``; the rest of
+      the scenario's ``[estimator]`` (filter variant and tuning, accel cutoff and
+      initial bias, detector thresholds) verbatim.
+
+    Parameters
+    ----------
+    resolved : mapping
+        ``Scenario.resolved`` (every field after defaults).
+    """
+    try:
+        motor = resolved["motor"]
+        me = resolved.get("controller", {}).get("model_error", {})
+        est = resolved["estimator"]
+        cpr = float(resolved["sensors"]["encoder"]["counts_per_rev"])
+        radius = float(resolved["robot"]["wheel_radius"])
+        damping = float(motor["viscous"]) + float(motor["torque_per_volt"]) * float(
+            motor["back_emf"]
+        )
+        doc: dict[str, Any] = {
+            "robot": {
+                "name": f"sim-{resolved.get('name', 'scenario')}",
+                "wheel_radius": radius,
+                "counts_per_rev": cpr,
+            },
+            "wheels": [
+                {"name": "right", "speed_source": "position"},
+                {"name": "left", "speed_source": "position"},
+            ],
+            "imu": {"forward_axis": "x", "forward_sign": 1, "gravity_included": True},
+            "calibration": {"stationary_window": float(est["accel"]["bias_window"])},
+            "motor": {
+                "input": "voltage",
+                "input_alignment": "previous",
+                "inertia": float(motor["inertia"]) * (1.0 + float(me.get("inertia", 0.0))),
+                "damping": damping * (1.0 + float(me.get("damping", 0.0))),
+                "torque_per_volt": float(motor["torque_per_volt"])
+                * (1.0 + float(me.get("torque_per_volt", 0.0))),
+            },
+            "estimator": {
+                "filter": {k: v for k, v in est["filter"].items() if v is not None},
+                "accel": {k: v for k, v in est["accel"].items() if k != "bias_window"},
+                "detector": dict(est["detector"]),
+            },
+        }
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"not a resolved scenario (Scenario.resolved): {err!r}") from None
+    filt = doc["estimator"]["filter"]
+    if "angle_noise" not in filt:
+        # the simulator's default (SpeedNoise::encoder), explicit because speed_noise is set
+        filt["angle_noise"] = 2 * math.pi / cpr / math.sqrt(12)
+    # the fastest plausible wheel: the free-running speed at the voltage limit, x 3
+    vmax = 3.0 * float(motor.get("voltage_limit", 12.0)) * float(motor["torque_per_volt"])
+    vmax = vmax / max(damping, 1e-9)
+    doc["robot"]["max_wheel_speed"] = float(min(max(10.0 * math.ceil(vmax / 10.0), 100.0), 1e5))
+    return doc
+
+
+def sim_robot_config(resolved: Mapping[str, Any]) -> RobotConfig:
+    """RobotConfig of a scenario's simulated robot (see :func:`sim_robot_document`)."""
+    from .robot import parse_robot
+
+    name = resolved.get("name", "scenario")
+    return parse_robot(sim_robot_document(resolved), source=f"simulated robot of {name!r}")
 
 
 def write_sim_log_csv(path: str | Path, run: Mapping[str, np.ndarray], robot: RobotConfig) -> Path:
@@ -312,6 +421,7 @@ def write_sim_log_csv(path: str | Path, run: Mapping[str, np.ndarray], robot: Ro
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     pacsv.write_csv(pa.table(cols), p, _csv_options())
+    _write_robot(p, robot)
     return p
 
 
@@ -423,4 +533,5 @@ def write_sim_log_bag(
             s = int(stamp[k])
             for conn, (_, _, raws) in zip(conns, streams, strict=True):
                 writer.write(conn, s, raws[k])
+    _write_robot(p, robot)
     return p

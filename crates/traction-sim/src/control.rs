@@ -1,0 +1,503 @@
+//! The per-wheel controller stack of a scenario: a speed tracker (output
+//! feedback, eq. 24–29, or sliding mode, eq. 30–36) whose torque τ is summed
+//! with a traction correction ν (slip velocity, eq. 37–51, or the slip-ratio
+//! baseline), φ = τ + ν (eq. 42), then turned into a voltage with the model's
+//! torque per volt and clipped at the amplifier limit.
+//!
+//! ## What each block sees (thesis Fig. 22)
+//! * angle θ: the encoder (counts × 2π/CPR), for e0, e1 (eq. 31) and the
+//!   output-feedback tracker;
+//! * speed ω̂: the scenario's filter variant (`estimator.filter.variant`), for e2
+//!   and the feedback-linearising term of eq. 34 (the raw encoder difference is
+//!   one count = 0.15 rad/s at 100 Hz: too coarse for a derivative gain);
+//! * α̂ = ω̂ − v̂/r from the same variant for the slip-velocity controller;
+//!   ω̂ and v̂ for the slip-ratio baseline;
+//! * reference θ_r, θ̇_r, θ̈_r.
+//!
+//! The model (Ĵ, B̂, K̂) is the right motor's with `controller.model_error`;
+//! the left wheel uses the same model, so the rig's left/right mismatch
+//! (`[mismatch]`) is a model error on that wheel, as on the thesis's rig where
+//! the controller was tuned on the right wheel only (Sec. 4.5.1).
+//!
+//! With `traction.kind = "none"` and the output-feedback tracker the voltage is
+//! the tracker's own (bit-identical to the estimation scenarios).
+use crate::run::nominal_model;
+use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
+use traction_core::control::slip_ratio::{self, SlipRatioController};
+use traction_core::control::smc::{self, Actuator, SlidingModeTracker};
+use traction_core::control::tracker::{SpeedTracker, TrackerConfig, TrackerInput};
+use traction_core::control::traction::{self, thesis_neighbourhood_bound, TractionController};
+use traction_core::flags;
+
+/// One sample of a wheel controller's inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlInput {
+    /// Encoder angle θ \[rad\].
+    pub theta: f64,
+    /// Filtered wheel speed ω̂ [rad/s].
+    pub omega: f64,
+    /// Relative ground velocity v̂/r [rad/s].
+    pub ground_speed: f64,
+    /// Slip velocity α̂ [rad/s].
+    pub alpha: f64,
+    /// Reference angle θ_r \[rad\].
+    pub theta_ref: f64,
+    /// Reference speed θ̇_r [rad/s].
+    pub omega_ref: f64,
+    /// Reference acceleration θ̈_r [rad/s²].
+    pub accel_ref: f64,
+}
+
+/// A wheel controller's command and diagnostics (recorded as `ctrl.<wheel>.*`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlOutput {
+    /// Voltage to the amplifier \[V\], within the limit.
+    pub voltage: f64,
+    /// Tracker torque τ [N·m] (clipped to the actuator).
+    pub tracker_torque: f64,
+    /// Traction correction ν [N·m] (0 without a traction controller).
+    pub nu: f64,
+    /// Applied torque φ = τ + ν after the actuator limit [N·m] (as the model
+    /// K̂ sees it; the plant's torque is K·u).
+    pub torque: f64,
+    /// Sliding variable s [rad/s] (sliding mode), NaN for output feedback.
+    pub s: f64,
+    /// Robust gain β [N·m] (sliding mode), NaN for output feedback.
+    pub beta: f64,
+    /// λ̂ = 1 − (v̂/r)/ω̂ [-], NaN where |ω̂r| < `controller.traction.min_rim_speed`.
+    pub lambda: f64,
+    /// Slip-velocity controller's w [rad/(s·kg·m²)]; for the slip-ratio baseline
+    /// its sliding variable λ̂ − λ*; NaN without a traction controller.
+    pub w: f64,
+    /// Radius [rad/s] of the slip neighbourhood outside which V = α²/2 decreases
+    /// for the current |τ| (`traction::Config::neighbourhood_bound`); NaN unless
+    /// slip_velocity.
+    pub bound: f64,
+    /// The thesis's eq. 51 bound sqrt(ε·Ĵ_s/(4B)) [rad/s]; NaN unless slip_velocity.
+    pub bound_thesis: f64,
+    /// Union of the blocks' diagnostic flags (`traction_core::flags`).
+    pub flags: u32,
+}
+
+#[derive(Debug, Clone)]
+enum Tracker {
+    OutputFeedback(SpeedTracker),
+    SlidingMode(SlidingModeTracker),
+}
+
+#[derive(Debug, Clone)]
+enum TractionBlock {
+    None,
+    SlipVelocity(TractionController),
+    SlipRatio(SlipRatioController),
+}
+
+/// The controller stack of one wheel.
+#[derive(Debug, Clone)]
+pub struct WheelController {
+    tracker: Tracker,
+    traction: TractionBlock,
+    actuator: Actuator,
+    radius: f64,
+    min_rim_speed: f64,
+    bound_damping: f64,
+    bound_thesis: f64,
+    /// `controller.traction.smoothing` T_ν [s] (0 = ν as printed).
+    smoothing: f64,
+    /// Low-passed correction ν_f [N·m].
+    nu_smoothed: f64,
+    /// Last applied |φ| with a valid slip [N·m] (the missing-slip hold).
+    last_torque: f64,
+}
+
+fn prefixed(e: traction_core::ConfigError, prefix: &str) -> ScenarioError {
+    let mut e = ScenarioError::from(e);
+    // The core names fields `smc.k0`, `traction.eta`, ...: map them to the scenario's paths.
+    for (core, scen) in [
+        ("smc.", "controller.sliding_mode."),
+        ("traction.", "controller.traction."),
+        ("slip_ratio.", "controller.traction."),
+    ] {
+        if e.field.starts_with(core) {
+            e.field = e.field.replacen(core, scen, 1);
+            e.message = e.message.replace(core, scen);
+        }
+    }
+    if !e.field.starts_with("controller.") {
+        e.field = format!("{prefix}.{}", e.field);
+    }
+    e
+}
+
+/// Build the right and left wheel controllers of a (validated) scenario.
+///
+/// # Bad input
+/// A field out of range is an error naming it (see `Controller::validate`).
+pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
+    s.controller.validate()?;
+    let model = nominal_model(s);
+    let c = &s.controller;
+    let actuator = Actuator::new(model.input_gain, s.motor.voltage_limit)
+        .map_err(|e| prefixed(e, "motor"))?;
+    let tr = &c.traction;
+    let bound_damping = tr.bound_damping.unwrap_or(model.damping);
+    let mk = |i: usize| -> Result<WheelController, ScenarioError> {
+        let tracker = match c.kind {
+            TrackerKind::OutputFeedback => {
+                let g = if i == 0 { &c.right } else { &c.left };
+                Tracker::OutputFeedback(SpeedTracker::new(
+                    TrackerConfig {
+                        kp: g.kp,
+                        ki: g.ki,
+                        feedforward: model.damping / model.input_gain,
+                        inertia_feedforward: 0.0,
+                        voltage_limit: s.motor.voltage_limit,
+                    }
+                    .validate()
+                    .map_err(|e| prefixed(e, "controller"))?,
+                ))
+            }
+            TrackerKind::SlidingMode => {
+                let sm = &c.sliding_mode;
+                let g = sm.gains(i);
+                let cfg = smc::Config::new(smc::Params {
+                    inertia: model.inertia,
+                    damping: model.damping,
+                    inertia_min: model.inertia * (1.0 - sm.inertia_uncertainty),
+                    inertia_max: model.inertia * (1.0 + sm.inertia_uncertainty),
+                    damping_min: model.damping * (1.0 - sm.damping_uncertainty),
+                    damping_max: model.damping * (1.0 + sm.damping_uncertainty),
+                    disturbance_bound: g.disturbance_bound,
+                    k0: g.k0,
+                    k1: g.k1,
+                    epsilon: g.epsilon,
+                    beta_factor: g.beta_factor,
+                    discrete_layer: sm.discrete_layer,
+                    actuator,
+                })
+                .map_err(|e| prefixed(e, "controller.sliding_mode"))?;
+                Tracker::SlidingMode(SlidingModeTracker::new(cfg))
+            }
+        };
+        let traction = match tr.kind {
+            TractionKind::None => TractionBlock::None,
+            TractionKind::SlipVelocity => TractionBlock::SlipVelocity(TractionController::new(
+                traction::Config::new(traction::Params {
+                    slip_inertia: tr.slip_inertia,
+                    decay_rate: tr.decay_rate,
+                    epsilon: tr.epsilon,
+                    eta: tr.eta,
+                    enabled: true,
+                    actuator,
+                })
+                .map_err(|e| prefixed(e, "controller.traction"))?,
+            )),
+            TractionKind::SlipRatio => TractionBlock::SlipRatio(SlipRatioController::new(
+                slip_ratio::Config::new(slip_ratio::Params {
+                    wheel_radius: s.robot.wheel_radius,
+                    min_rim_speed: tr.min_rim_speed,
+                    lambda_target: tr.lambda_target,
+                    boundary_layer: tr.boundary_layer,
+                    eta: tr.eta,
+                    enabled: true,
+                    actuator,
+                })
+                .map_err(|e| prefixed(e, "controller.traction"))?,
+            )),
+        };
+        Ok(WheelController {
+            tracker,
+            traction,
+            actuator,
+            radius: s.robot.wheel_radius,
+            min_rim_speed: tr.min_rim_speed,
+            bound_damping,
+            bound_thesis: thesis_neighbourhood_bound(tr.epsilon, tr.slip_inertia, bound_damping),
+            smoothing: tr.smoothing,
+            nu_smoothed: 0.0,
+            last_torque: 0.0,
+        })
+    };
+    Ok([mk(0)?, mk(1)?])
+}
+
+impl WheelController {
+    /// Sum the (optionally smoothed) correction with τ and set the command in `out`.
+    ///
+    /// Without smoothing the traction block's own (ν, φ, u) are used unchanged.
+    /// With smoothing, ν_f = c·ν_f + (1 − c)·ν, c = exp(−dt/T_ν), φ = τ + ν_f
+    /// clipped at the actuator; while the slip is missing (`MISSING_SLIP`) |φ| is
+    /// held at most at its last valid value, as the core blocks do (losing the
+    /// estimate never raises the torque).
+    fn apply(&mut self, out: &mut ControlOutput, nu: f64, phi: f64, u: f64, tau: f64, dt: f64) {
+        if self.smoothing <= 0.0 {
+            out.nu = nu;
+            out.torque = phi;
+            out.voltage = u;
+            return;
+        }
+        let missing = out.flags & flags::MISSING_SLIP != 0;
+        if flags::dt_ok(dt) && nu.is_finite() {
+            let c = (-dt / self.smoothing).exp();
+            self.nu_smoothed = c * self.nu_smoothed + (1.0 - c) * nu;
+        }
+        let mut request = tau + self.nu_smoothed;
+        if missing {
+            request = request.clamp(-self.last_torque, self.last_torque);
+        }
+        let cmd = self.actuator.command(request);
+        if cmd.saturated {
+            out.flags |= flags::SATURATED;
+        }
+        if !missing && flags::dt_ok(dt) {
+            self.last_torque = cmd.torque.abs();
+        }
+        out.nu = self.nu_smoothed;
+        out.torque = cmd.torque;
+        out.voltage = cmd.voltage;
+    }
+
+    /// One control step (`dt` \[s\] since the last one).
+    pub fn step(&mut self, x: ControlInput, dt: f64) -> ControlOutput {
+        let mut out = ControlOutput {
+            s: f64::NAN,
+            beta: f64::NAN,
+            w: f64::NAN,
+            bound: f64::NAN,
+            bound_thesis: f64::NAN,
+            ..ControlOutput::default()
+        };
+        // λ̂ (eq. 2) with the baseline's rim-speed guard, recorded for every stack.
+        out.lambda = traction_core::tire::slip_ratio(
+            x.omega,
+            x.ground_speed * self.radius,
+            self.radius,
+            self.min_rim_speed,
+        )
+        .unwrap_or(f64::NAN);
+        // --- tracker: torque τ (and, alone, its voltage)
+        let own_voltage = match &mut self.tracker {
+            Tracker::OutputFeedback(t) => {
+                let o = t.step(
+                    TrackerInput {
+                        theta: x.theta,
+                        theta_ref: x.theta_ref,
+                        omega_ref: x.omega_ref,
+                        accel_ref: x.accel_ref,
+                    },
+                    dt,
+                );
+                out.flags |= o.flags;
+                out.tracker_torque = o.voltage * self.actuator.torque_per_volt;
+                o.voltage
+            }
+            Tracker::SlidingMode(t) => {
+                let o = t.step(
+                    smc::Input {
+                        theta: x.theta,
+                        omega: x.omega,
+                        theta_ref: x.theta_ref,
+                        omega_ref: x.omega_ref,
+                        accel_ref: x.accel_ref,
+                    },
+                    dt,
+                );
+                out.flags |= o.flags;
+                out.tracker_torque = o.torque;
+                out.s = o.s;
+                out.beta = o.beta;
+                o.voltage
+            }
+        };
+        let tau = out.tracker_torque;
+        // --- traction correction: φ = τ + ν (eq. 42)
+        match &mut self.traction {
+            TractionBlock::None => {
+                out.torque = tau;
+                out.voltage = own_voltage;
+            }
+            TractionBlock::SlipVelocity(c) => {
+                let o = c.step(
+                    traction::Input {
+                        alpha: x.alpha,
+                        tau,
+                    },
+                    dt,
+                );
+                out.flags |= o.flags;
+                self.apply(&mut out, o.nu, o.torque, o.voltage, tau, dt);
+                out.w = o.w;
+                out.bound = c.config().neighbourhood_bound(tau, self.bound_damping);
+                out.bound_thesis = self.bound_thesis;
+            }
+            TractionBlock::SlipRatio(c) => {
+                let o = c.step(
+                    slip_ratio::Input {
+                        omega: x.omega,
+                        v: x.ground_speed * self.radius,
+                        tau,
+                    },
+                    dt,
+                );
+                out.flags |= o.flags;
+                self.apply(&mut out, o.nu, o.torque, o.voltage, tau, dt);
+                out.w = o.s;
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::simulate;
+    use crate::scenario::Scenario;
+
+    fn free_smc(extra: &str) -> Scenario {
+        let text = format!(
+            "[tether]\nenabled = false\n[controller]\nkind = \"sliding_mode\"\n\
+             [controller.sliding_mode]\ndiscrete_layer = true\n{extra}"
+        );
+        Scenario::from_toml(&text).unwrap()
+    }
+
+    /// Speed error e = ω − θ̇_r (truth) over the run: (max |e| on the ramp and
+    /// the plateau after 0.5 s of settling, mean |e| on the plateau) [rad/s].
+    fn tracking(s: &Scenario, seed: u64) -> (f64, f64, f64) {
+        let r = simulate(s, seed).unwrap();
+        let t = r.get("time").unwrap();
+        let w_ref = r.get("ref.omega").unwrap();
+        let (mut max_ramp, mut max_plateau, mut sum, mut n) = (0.0f64, 0.0f64, 0.0, 0);
+        let t_plateau = s.reference.start + s.reference.target / s.reference.ramp_rate;
+        for w in ["right", "left"] {
+            let om = r.get(&format!("truth.{w}.omega")).unwrap();
+            for k in 0..t.len() {
+                let e = (om[k] - w_ref[k]).abs();
+                if t[k] > s.reference.start + 0.3 && t[k] < t_plateau {
+                    max_ramp = max_ramp.max(e);
+                } else if t[k] > t_plateau + 0.5 {
+                    max_plateau = max_plateau.max(e);
+                    sum += e;
+                    n += 1;
+                }
+            }
+        }
+        (max_ramp, max_plateau, sum / n as f64)
+    }
+
+    /// Bounds for the free-running SMC on carpet (ramp 3 rad/s² to 5 rad/s):
+    /// the ramp needs ≈ J·3 + B·ω + friction ≈ 0.3 N·m, well within the actuator,
+    /// so the tracking error is set by the stick-slip of the gearbox at the start
+    /// and by ω̂'s lag and encoder quantisation, not by saturation.
+    const MAX_RAMP: f64 = 0.6; // rad/s (12 % of the plateau)
+    const MAX_PLATEAU: f64 = 0.5; // rad/s, single samples (encoder/filter noise)
+    const MEAN_PLATEAU: f64 = 0.1; // rad/s (2 %)
+
+    #[test]
+    fn smc_follows_reference_nominal_and_with_model_error() {
+        for (dj, db) in [
+            (0.0, 0.0),
+            (0.2, 0.2),
+            (0.2, -0.2),
+            (-0.2, 0.2),
+            (-0.2, -0.2),
+        ] {
+            let s = free_smc(&format!(
+                "[controller.model_error]\ninertia = {dj}\ndamping = {db}\n"
+            ));
+            let (ramp, plateau, mean) = tracking(&s, 1);
+            let case = (dj, db);
+            assert!(ramp < MAX_RAMP, "{case:?}: ramp |e| = {ramp}");
+            assert!(plateau < MAX_PLATEAU, "{case:?}: plateau |e| = {plateau}");
+            assert!(mean < MEAN_PLATEAU, "{case:?}: mean plateau |e| = {mean}");
+        }
+    }
+
+    #[test]
+    fn default_stack_is_the_output_feedback_tracker_alone() {
+        let s = Scenario::default();
+        let r = simulate(&s, 3).unwrap();
+        let nu = r.get("ctrl.right.nu").unwrap();
+        assert!(nu.iter().all(|&x| x == 0.0));
+        let u = r.get("right.voltage").unwrap();
+        let tau = r.get("ctrl.right.tracker_torque").unwrap();
+        let k = nominal_model(&s).input_gain;
+        for (a, b) in u.iter().zip(tau) {
+            assert!((a * k - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn traction_controller_bounds_slip_on_the_tethered_rig() {
+        let base = "[controller]\nkind = \"sliding_mode\"\n[controller.sliding_mode]\n\
+                    discrete_layer = true\ndisturbance_bound = 0.8\n\
+                    [reference]\ntarget = 7.5\n[timing]\nduration = 7.0\n";
+        let off = Scenario::from_toml(base).unwrap();
+        let on = Scenario::from_toml(&format!(
+            "{base}[controller.traction]\nkind = \"slip_velocity\"\n"
+        ))
+        .unwrap();
+        let tail_mean = |s: &Scenario| {
+            let r = simulate(s, 0).unwrap();
+            let a = r.get("est.augmented.right.alpha").unwrap();
+            let n = a.len();
+            a[n - 100..].iter().sum::<f64>() / 100.0
+        };
+        let (a_off, a_on) = (tail_mean(&off), tail_mean(&on));
+        assert!(a_off > 5.0, "off: α_ss = {a_off}");
+        assert!(a_on < 0.5 * a_off, "on: α_ss = {a_on} vs off {a_off}");
+    }
+
+    #[test]
+    fn validation_names_the_fields() {
+        let cases = [
+            ("[controller.traction]\neta = -1.0\n", "controller.traction.eta"),
+            (
+                "[controller.traction]\nepsilon = 0.0\n",
+                "controller.traction.epsilon",
+            ),
+            (
+                "[controller.traction]\nslip_inertia = 1e9\n",
+                "controller.traction.slip_inertia",
+            ),
+            (
+                "[controller.traction]\nlambda_target = 1.0\n",
+                "controller.traction.lambda_target",
+            ),
+            (
+                "[controller.sliding_mode]\nk1 = 0.0\n",
+                "controller.sliding_mode.k1",
+            ),
+            (
+                "[controller.sliding_mode]\nbeta_factor = 200.0\n",
+                "controller.sliding_mode.beta_factor",
+            ),
+            (
+                "[controller.sliding_mode.left]\nk0 = -5.0\n",
+                "controller.sliding_mode.left.k0",
+            ),
+            (
+                "[controller.sliding_mode]\ninertia_uncertainty = 1.0\n",
+                "controller.sliding_mode.inertia_uncertainty",
+            ),
+            ("[controller.right]\nkp = -1.0\n", "controller.right.kp"),
+        ];
+        for (text, field) in cases {
+            let e = Scenario::from_toml(text).unwrap_err();
+            assert_eq!(e.field, field, "{text}: {e}");
+            assert!(e.message.contains("allowed"), "{e}");
+        }
+        let e = Scenario::from_toml("[controller.traction]\ndecay_rate = -0.2\n").unwrap_err();
+        assert_eq!(e.field, "controller.traction.decay_rate");
+        assert!(e.message.contains("decay_rate = 0.2"), "{e}");
+        for bad in [
+            "[controller]\nkind = \"pid\"\n",
+            "[controller.traction]\nkind = \"abs\"\n",
+            "[controller.traction]\ngain = 1.0\n",
+        ] {
+            let e = Scenario::from_toml(bad).unwrap_err();
+            assert_eq!(e.field, "toml", "{bad}");
+        }
+    }
+}
