@@ -6,6 +6,8 @@ demo      the thesis's estimation experiments (carpet, sand), figures, summary.j
 sim       run any scenario file
 table2    the thesis's Table 2 (traction controller gains) reproduced
 compare   slip-ratio baseline vs slip-velocity traction controller
+analyze   a robot log (CSV or ROS 2 bag) through ROBOT.toml: estimates, events, plots, MCAP
+fit       Magic Formula to (slip, μ or force) data; tether potentiometer calibration
 """
 
 from __future__ import annotations
@@ -78,6 +80,150 @@ def _cmd_compare(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_analyze(a: argparse.Namespace) -> int:
+    from traction.analysis import analyze, write_outputs
+    from traction.logs import load_robot
+
+    robot = load_robot(a.robot)
+    log = a.log[0] if len(a.log) == 1 else a.log
+    res = analyze(log, robot, rate=a.rate)
+    try:
+        write_outputs(res, Path(a.out), plots=not a.no_plots)
+    except OSError as err:
+        raise ValueError(f"cannot write the results to {a.out!r}: {err}") from None
+    print(res.summary())
+    return 0
+
+
+def _cmd_fit(a: argparse.Namespace) -> int:
+    from traction import fit
+
+    slip_opts = {
+        "--slip-column": a.slip_column,
+        "--mu-column": a.mu_column,
+        "--force-column": a.force_column,
+        "--normal-load": a.normal_load,
+    }
+    tether_opts = {
+        "--load-unit": a.load_unit != "N",
+        "--displacement-unit": a.displacement_unit != "m",
+    }
+    wrong = [k for k, v in (slip_opts if a.kind == "tether" else tether_opts).items() if v]
+    if wrong:
+        raise ValueError(f"{', '.join(wrong)} do(es) not apply to `traction fit {a.kind}`")
+    if a.kind == "slip":
+        res = fit.fit_slip_table(
+            a.data,
+            slip_column=a.slip_column,
+            mu_column=a.mu_column,
+            force_column=a.force_column,
+            normal_load=a.normal_load,
+            wheel=a.wheel,
+        )
+        paths = fit.write_slip_fit(res, Path(a.out))
+    else:
+        res = fit.fit_tether_table(
+            a.data, load_unit=a.load_unit, displacement_unit=a.displacement_unit
+        )
+        paths = fit.write_tether_fit(res, Path(a.out))
+    print(res.summary())
+    print(f"wrote {', '.join(p.name for p in paths.values())} to {a.out}")
+    return 0
+
+
+def _paragraphs(text: str) -> str:
+    """Wrap each line of ``text`` (a paragraph) for a RawDescriptionHelpFormatter."""
+    import textwrap
+
+    return "\n\n".join(textwrap.fill(par, 79) for par in text.split("\n"))
+
+
+def _add_analyze_fit(sub) -> None:
+    an = sub.add_parser(
+        "analyze",
+        help="analyse a robot log (CSV or ROS 2 bag): slip velocity, traction-loss events",
+        description=_paragraphs(
+            "Read a robot log through ROBOT.toml, fuse its streams by time, run the "
+            "estimator per wheel (speed filter -> slip velocity alpha = omega - v/r -> detector) "
+            "and report the traction-loss events. Writes to --out: estimates_<wheel>.csv and "
+            ".parquet (time [s], omega_meas, omega_hat, v_over_r, alpha [rad/s], alpha_dot "
+            "[rad/s^2], state 0 grip/1 losing/2 pure slip/3 recovering, flags, input, ...), "
+            "events.json, traction.mcap (traction_msgs/msg/WheelSlip on /traction/<wheel>/slip, "
+            "same clock as the log), report.json and wheel_<wheel>.png; prints the read report "
+            "(every sample read, used, rejected and why) and the events."
+        ),
+        epilog="examples:\n"
+        "  traction analyze run.csv --robot ROBOT.toml\n"
+        "  traction analyze run_bag/ --robot ROBOT.toml --out out/run\n"
+        "  traction analyze ICE_pro_02.csv ICE_imu_02.csv --robot examples/borealtc/ROBOT.toml",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    an.add_argument(
+        "log",
+        nargs="+",
+        help="CSV file(s) sharing one time base, or one ROS 2 bag (directory with "
+        "metadata.yaml, .mcap or .db3)",
+    )
+    an.add_argument("--robot", required=True, help="ROBOT.toml describing the robot and the log")
+    an.add_argument("--out", default="out/analyze", help="output directory (default out/analyze)")
+    an.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="uniform timeline rate [Hz] (default: the stamps of the fastest stream)",
+    )
+    an.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
+    an.set_defaults(func=_cmd_analyze)
+
+    fi = sub.add_parser(
+        "fit",
+        help="fit the Magic Formula to slip data, or the tether potentiometer calibration",
+        description=_paragraphs(
+            "traction fit slip DATA: least-squares fit of Pacejka's Magic Formula "
+            "mu = D sin(C atan(B k - E (B k - atan B k))) to (slip, mu) or (slip, force) rows; "
+            "reports B, C, D, E with standard errors (covariance s^2 (J^T J)^-1) and writes "
+            "magic_formula.json, magic_formula.toml ([surface] snippet) and magic_formula.png.\n"
+            "traction fit tether DATA: the tether potentiometer calibration (thesis 3.6.3) from "
+            "(volts, displacement, load) rows: displacement per volt (linear through 0) and the "
+            "parabolic force profile F = c0 + c1 x + c2 x^2 (and vs volts); writes tether.toml "
+            "(the [tether] table of a scenario file), tether.json and tether.png."
+        ),
+        epilog="DATA is a CSV file with a header line.\n"
+        "  slip:   columns slip [-] and mu [-], or slip and force [N] with --normal-load N;\n"
+        "          a `traction sim` CSV works as is: truth.<wheel>.contact_slip and\n"
+        "          truth.<wheel>.mu (--wheel right|left) are used when slip/mu are absent.\n"
+        "  tether: columns volts [V], displacement [m] (--displacement-unit mm), load [N]\n"
+        "          (--load-unit kg for hung masses).\n"
+        "examples:\n"
+        "  traction fit slip out/sim/carpet_seed0.csv --wheel right\n"
+        "  traction fit slip tyre.csv --force-column Fx --normal-load 14.9\n"
+        "  traction fit tether calibration.csv --load-unit kg --displacement-unit mm",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    fi.add_argument("kind", choices=("slip", "tether"), help="what to fit")
+    fi.add_argument("data", help="CSV table (columns: see below)")
+    fi.add_argument("--out", default="out/fit", help="output directory (default out/fit)")
+    fi.add_argument("--slip-column", default=None, help="slip column (default slip)")
+    fi.add_argument("--mu-column", default=None, help="friction coefficient column (default mu)")
+    fi.add_argument("--force-column", default=None, help="longitudinal force column [N]")
+    fi.add_argument(
+        "--normal-load", type=float, default=None, help="normal load [N] to turn force into mu"
+    )
+    fi.add_argument(
+        "--wheel", default="right", help="wheel of a `traction sim` CSV (default right)"
+    )
+    fi.add_argument(
+        "--load-unit", choices=("N", "kg"), default="N", help="tether: unit of load (default N)"
+    )
+    fi.add_argument(
+        "--displacement-unit",
+        choices=("m", "mm"),
+        default="m",
+        help="tether: unit of displacement (default m)",
+    )
+    fi.set_defaults(func=_cmd_fit)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (documented in the README)."""
     p = argparse.ArgumentParser(
@@ -111,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="out/compare", help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
+    _add_analyze_fit(sub)
     return p
 
 

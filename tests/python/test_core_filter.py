@@ -71,11 +71,20 @@ def rich_run():
     return t, omega, u, accel, pitch
 
 
+# "default" = the documented defaults at the time of writing, given explicitly so that
+# a retuning of the defaults does not change what is compared with the reference.
+AUG_DEFAULT = {"augmented_process_noise": 1.0, "disturbance_noise": 2e5}
+MOD_DEFAULT = {"process_noise": 50.0, "observer_cutoff": 30.0}
 CONFIGS = {
-    "augmented-default": {"model": MODEL_JSON, "filter": {"angle_noise": ANGLE_NOISE}},
+    "augmented-default": {
+        "model": MODEL_JSON,
+        "filter": {"variant": "augmented", "angle_noise": ANGLE_NOISE, **AUG_DEFAULT},
+        "accel": {"bias_window": 0.5, "cutoff": 50.0},
+    },
     "modified-default": {
         "model": MODEL_JSON,
-        "filter": {"variant": "modified", "angle_noise": ANGLE_NOISE},
+        "filter": {"variant": "modified", "angle_noise": ANGLE_NOISE, **MOD_DEFAULT},
+        "accel": {"bias_window": 0.5, "cutoff": 50.0},
     },
     "modified-thesis-gain": {
         "model": MODEL_JSON,
@@ -185,10 +194,11 @@ def disturbance_runs():
 
 
 def _filter_cfg(variant, **extra):
+    tuning = AUG_DEFAULT if variant == "augmented" else MOD_DEFAULT
     return {
         "wheel_radius": R_WHEEL,
         "model": MODEL_JSON,
-        "filter": {"variant": variant, "angle_noise": ANGLE_NOISE, **extra},
+        "filter": {"variant": variant, "angle_noise": ANGLE_NOISE, **tuning, **extra},
         "accel": {"bias_window": 0.0},
     }
 
@@ -250,3 +260,64 @@ def test_slip_rate_uses_model_derivative_not_numeric_derivative(rich_run, varian
     o = _run(cfg, t, omega, u, accel)
     wdot = MODEL.a * o["omega_hat"] + MODEL.b * u + o["disturbance"]
     np.testing.assert_allclose(o["alpha_dot"], wdot - o["accel"] / R_WHEEL, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("variant", ["augmented", "modified"])
+def test_sparse_speed_sensor(disturbance_runs, variant):
+    """A wheel-speed sensor at ~6.5 Hz in a 100 Hz loop (NaN in between, 15 or 16
+    steps apart): the correction uses the gain for the sensor's own interval. Equal to
+    the reference, and the estimate stays close to the truth (no instability)."""
+    t, u, _, w, _ = disturbance_runs
+    _, th = ref.simulate_wheel(MODEL, t, u, _d_true, substeps=10)
+    counts = np.floor(th * CPR / (2 * math.pi))
+    idx = np.unique(np.round(np.arange(0, len(t), 100 / 6.5)).astype(int))
+    omega = np.full(len(t), np.nan)
+    omega[idx[1:]] = np.diff(counts[idx]) * 2 * math.pi / CPR / np.diff(t[idx])
+    cfg = _filter_cfg(variant)
+    o = _assert_matches_reference(cfg, t, omega, u, np.zeros_like(t))
+    flags = o["flags"].astype(np.int64)
+    assert np.all(flags[np.isnan(omega)] & ref.MISSING_MEASUREMENT)
+    err = np.abs(o["omega_hat"] - w)[t > 1.0]
+    assert np.max(err) < 1.0 and np.sqrt(np.mean(err**2)) < 0.3, (np.max(err), np.mean(err))
+
+
+@pytest.mark.parametrize("wheel", ["right", "left"])
+def test_simulator_chain_matches_reference(wheel):
+    """The simulator's own estimates (carpet, tethered) equal the reference run on the
+    recorded sensor signals, with the input of each step the voltage commanded at the
+    previous one (zero-order hold), the nominal motor model and the default settings;
+    and the offline chain reproduces them, detector state included."""
+    d = nat.simulate("", 0)
+    spec = json.loads(nat.validate_scenario(""))
+    m = spec["motor"]
+    cfg = {
+        "wheel_radius": spec["robot"]["wheel_radius"],
+        "model": {
+            "inertia": m["inertia"],
+            "damping": m["viscous"] + m["torque_per_volt"] * m["back_emf"],
+            "input_gain": m["torque_per_volt"],
+        },
+        # The scenario's resolved estimator settings (whatever the defaults are).
+        "filter": {
+            k: v for k, v in spec["estimator"]["filter"].items() if v is not None and k != "variant"
+        },
+        "accel": spec["estimator"]["accel"],
+    }
+    cfg["filter"].setdefault("angle_noise", ref.encoder_angle_noise(int(CPR)))
+    assert spec["sensors"]["encoder"]["counts_per_rev"] == CPR
+    t = d["time"]
+    omega = d[f"{wheel}.omega_meas"]
+    u = np.concatenate([[0.0], d[f"{wheel}.voltage"][:-1]])
+    accel = d["accel.x"]
+    cols = {"omega_hat": "omega", "ground_speed": "ground_speed", "alpha": "alpha"}
+    cols |= {"alpha_dot": "alpha_dot", "disturbance": "disturbance"}
+    for variant in ("augmented", "modified"):
+        c = {**cfg, "filter": {**cfg["filter"], "variant": variant}}
+        want = ref.estimate(c, t, omega, u, accel)
+        off = _run(c, t, omega, u, accel)
+        for k, sim_k in cols.items():
+            sim = d[f"est.{variant}.{wheel}.{sim_k}"]
+            scale = 1.0 + np.max(np.abs(want[k]))
+            np.testing.assert_allclose(sim, want[k], rtol=0, atol=1e-9 * scale, err_msg=k)
+            np.testing.assert_allclose(off[k], sim, rtol=0, atol=1e-12 * scale, err_msg=k)
+        np.testing.assert_array_equal(off["state"], d[f"est.{variant}.{wheel}.state"])

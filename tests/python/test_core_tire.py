@@ -33,9 +33,7 @@ def test_mu_matches_published_formula(b, c, d, e):
     # Same formula in float64 through different libm's: a few ulp of D.
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14 * d)
     # Odd in the slip, zero at zero slip.
-    np.testing.assert_allclose(
-        nat.magic_formula(b, c, d, e, -SLIPS), -got, rtol=0, atol=1e-15 * d
-    )
+    np.testing.assert_allclose(nat.magic_formula(b, c, d, e, -SLIPS), -got, rtol=0, atol=1e-15 * d)
     assert nat.magic_formula(b, c, d, e, np.array([0.0]))[0] == 0.0
 
 
@@ -88,18 +86,22 @@ def test_no_peak_when_c_at_most_one(c):
     assert mu_peak == pytest.approx(float(ref.mf_mu(6.0, c, 0.5, 0.0, 1.0)), rel=1e-12)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="tire.rs peak_slip/peak_mu: with E = 1 and C <= 1.56 mu rises for ever "
-    "(phi = atan(B k) is bounded), but peak_slip returns 2^60 instead of inf and "
-    "peak_mu returns 0.0 (cancellation in mu at k = 2^60).",
-)
 def test_no_peak_when_e_is_one_and_c_small():
+    """E = 1: phi = atan(B k) < pi/2, so for atan(pi/2) C < pi/2 (C < 1.565) mu rises for
+    ever. Documented: kappa_peak = inf and mu_peak = mu(1) (as for C <= 1)."""
     b, c, d = 6.0, 1.3, 0.58
+    k = np.geomspace(1e-6, 1e6, 2001)
+    assert np.all(ref.mf_slope(b, c, d, 1.0, k) > 0)  # the oracle agrees: no peak
     k_peak, mu_peak = nat.magic_formula_peak(b, c, d, 1.0)
-    assert math.isinf(k_peak)
-    # Supremum of the curve is D sin(C atan(pi/2)); at least mu(1) (rising curve).
-    assert mu_peak >= float(ref.mf_mu(b, c, d, 1.0, 1.0))
+    assert math.isinf(k_peak) and k_peak > 0
+    assert mu_peak == pytest.approx(float(ref.mf_mu(b, c, d, 1.0, 1.0)), rel=1e-12)
+
+
+def test_peak_exists_when_e_is_one_and_c_large():
+    b, c, d = 6.0, 1.9, 0.8  # atan(pi/2) C > pi/2: phi reaches tan(pi/2C)
+    k_peak, mu_peak = nat.magic_formula_peak(b, c, d, 1.0)
+    assert k_peak == pytest.approx(math.tan(math.tan(math.pi / (2 * c))) / b, rel=1e-9)
+    assert mu_peak == pytest.approx(d, rel=1e-12)
 
 
 @pytest.mark.parametrize(

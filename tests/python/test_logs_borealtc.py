@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from traction.logs import build_timeline, load_robot, read_csv
 
 REPO = Path(__file__).resolve().parents[2]

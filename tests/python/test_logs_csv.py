@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from traction.logs import LogError, parse_robot, read_csv, write_sim_log_csv
 
 

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+
 from traction.logs import RobotConfigError, load_robot, parse_robot
 
 REPO = Path(__file__).resolve().parents[2]

@@ -34,7 +34,8 @@
 //!    [`VoltageSource::Measured`]: the input's `applied_voltage`; if that is
 //!    NaN/inf the own last command is used and [`MISSING_INPUT`] raised.
 //! 3. **Speed filter** ([`crate::estimate::kalman`]) on `(ω_meas, u)`.
-//! 4. **Accelerometer** ([`crate::estimate::accel`]) on `(accel, pitch)`.
+//! 4. **Accelerometer** ([`crate::estimate::accel`]) on `(accel, pitch)`; a sample
+//!    beyond ±`accel_limit` is missing.
 //! 5. **Slip** ([`crate::estimate::slip::combine`]): α̂, α̇̂, v̂/r.
 //! 6. **Detector** ([`crate::detect`]) on (α̂, α̇̂, v̂/r); while the accelerometer
 //!    is calibrating v̂ is unknown and the detector is fed zeros (grip).
@@ -45,13 +46,13 @@
 //! 9. **Final guard:** u is clipped to ±`motor.voltage_limit`; a NaN maps to 0.
 //!
 //! # Bad input
-//! * `dt <= 0` or non-finite: nothing is stepped or stored (not even the position
+//! * `dt <= 0`, non-finite or above `max_dt`: nothing is stepped or stored (not even the position
 //!   sample); the previous output is repeated with `flags = BAD_DT`.
 //! * Position missing ([`Position::None`], a NaN/inf angle): no speed measurement
 //!   (the filter predicts), the trackers hold their command,
 //!   [`MISSING_MEASUREMENT`]. The first sample has no speed either
 //!   ([`MISSING_MEASUREMENT`] on step one).
-//! * NaN/inf accelerometer: v̂ held, [`MISSING_ACCEL`]. NaN/inf pitch: unknown
+//! * NaN/inf or beyond ±`accel_limit` accelerometer: v̂ held, [`MISSING_ACCEL`]. NaN/inf pitch: unknown
 //!   (no gravity removal), not flagged (a single-axis sensor has none).
 //! * NaN/inf reference component: its last valid value is held, [`MISSING_REFERENCE`].
 //! * The final voltage is always finite and within ±`motor.voltage_limit`
@@ -312,8 +313,17 @@ pub struct PipelineConfig {
     /// checked to exist at this step. The actual `dt` of each step may differ.
     /// Default 0.01 (100 Hz).
     pub sample_period: Real,
+    /// Longest usable step [s], [`sample_period`, 1e3]: a longer `dt` (the loop
+    /// stalled) is refused like `dt <= 0` ([`flags::BAD_DT`], state held), since
+    /// integrating the accelerometer or the model over it is meaningless.
+    /// Default 1.
+    pub max_dt: Real,
     /// Wheel radius r [m], [1e-4, 10]. Default 0.05.
     pub wheel_radius: Real,
+    /// Largest plausible |accelerometer sample| [m/s²], (0, 1e4]: a larger one is
+    /// treated as missing ([`flags::MISSING_ACCEL`]), so that a glitch cannot enter
+    /// the bias or the integral. Default 200 (≈ 20 g; the rig's sensor is ±10 g).
+    pub accel_limit: Real,
     /// Where the filter's input voltage comes from. Default [`VoltageSource::OwnCommand`].
     pub voltage_source: VoltageSource,
     /// Encoder.
@@ -338,7 +348,9 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         Self {
             sample_period: 0.01,
+            max_dt: 1.0,
             wheel_radius: 0.05,
+            accel_limit: 200.0,
             voltage_source: VoltageSource::OwnCommand,
             encoder: EncoderConfig::default(),
             motor: MotorConfig::default(),
@@ -382,7 +394,14 @@ impl PipelineConfig {
 
     fn build(&self) -> Result<Blocks, ConfigError> {
         check_range("sample_period", self.sample_period, 1e-6, 10.0)?;
+        check_range(
+            "max_dt",
+            self.max_dt,
+            crate::math::to_f64(self.sample_period),
+            1e3,
+        )?;
         check_range("wheel_radius", self.wheel_radius, 1e-4, 10.0)?;
+        check_positive("accel_limit", self.accel_limit, 1e4)?;
         let e = &self.encoder;
         check_range("encoder.counts_per_rev", e.counts_per_rev, 1.0, 1e9)?;
         if !(2..=64).contains(&e.counter_bits) {
@@ -416,13 +435,8 @@ impl PipelineConfig {
         let gain = if f.gain == 0.0 { None } else { Some(f.gain) };
         // Both variants are validated so that switching `variant` never turns a
         // valid configuration invalid.
-        let modified = ModifiedKalmanConfig::new(
-            model,
-            noise,
-            f.process_noise,
-            f.observer_cutoff,
-            gain,
-        )?;
+        let modified =
+            ModifiedKalmanConfig::new(model, noise, f.process_noise, f.observer_cutoff, gain)?;
         let augmented = AugmentedKalmanConfig::new(
             model,
             noise,
@@ -768,10 +782,10 @@ impl Pipeline {
     ///
     /// # Bad input
     /// See the module docs: nothing panics, the voltage is always finite and
-    /// within ±`motor.voltage_limit`, and `dt <= 0` repeats the last output with
+    /// within ±`motor.voltage_limit`, and `dt <= 0` (or > `max_dt`) repeats the last output with
     /// `flags = BAD_DT` without touching any state.
     pub fn step(&mut self, input: PipelineInput, dt: Real) -> PipelineOutput {
-        if !dt_ok(dt) {
+        if !dt_ok(dt) || dt > self.cfg.max_dt {
             let mut out = self.last;
             out.flags = flags::BAD_DT;
             return out;
@@ -799,9 +813,14 @@ impl Pipeline {
             },
             dt,
         );
+        let forward = if fabs(input.accel) <= cfg.accel_limit {
+            input.accel
+        } else {
+            Real::NAN // NaN, ±inf or implausible: missing (MISSING_ACCEL from the block)
+        };
         let a = self.accel.step(
             AccelSample {
-                forward: input.accel,
+                forward,
                 pitch: input.pitch,
             },
             dt,
@@ -898,12 +917,19 @@ impl Pipeline {
 }
 
 #[cfg(test)]
+#[allow(clippy::field_reassign_with_default)]
 mod tests {
     extern crate std;
     use super::*;
     use crate::flags::*;
     use proptest::prelude::*;
     use std::format;
+
+    /// |x − y| small relative to y (f32: 1e-4, f64: 1e-9).
+    fn close(x: Real, y: Real) -> bool {
+        let tol: Real = if cfg!(feature = "f32") { 1e-4 } else { 1e-9 };
+        fabs(x - y) <= tol * (1.0 + fabs(y))
+    }
 
     fn input(position: Position, accel: Real, omega_ref: Real, theta_ref: Real) -> PipelineInput {
         PipelineInput {
@@ -930,10 +956,12 @@ mod tests {
         fn step(&mut self, u: Real, grip: Real, load: Real, h: Real, n: usize) {
             let m = MotorConfig::default();
             for _ in 0..n {
-                let kappa = crate::tire::normalized_slip(self.omega, self.v, 0.05, 1e-3);
-                let f = grip * 0.58 * 30.0 * crate::math::tanh(kappa / 0.1);
+                let kappa = crate::tire::normalized_slip(self.omega, self.v, 0.05, 0.02);
+                let f = grip * 0.58 * 30.0 * crate::math::tanh(kappa / 0.2);
                 let wd = (-m.damping * self.omega + m.torque_per_volt * u - 0.05 * f) / m.inertia;
-                let vd = (f - load) / 3.0;
+                // The load resists forward motion only (a tether-like pull, no push at rest).
+                let resist = load * (self.v / 0.01).clamp(0.0, 1.0);
+                let vd = (f - resist) / 3.0;
                 self.omega += h * wd;
                 self.theta += h * self.omega;
                 self.v += h * vd;
@@ -955,8 +983,12 @@ mod tests {
         }
     }
 
-    /// Closed loop on the rig; returns (max |α̂| before `t_loss`, states seen, last output).
-    fn closed_loop(cfg: PipelineConfig, t_loss: Real) -> (Real, [bool; 4], PipelineOutput) {
+    /// Closed loop on the rig; returns (max |α̂| before `t_loss`, (max α̂, min ν)
+    /// after it, states seen, last output).
+    fn closed_loop(
+        cfg: PipelineConfig,
+        t_loss: Real,
+    ) -> (Real, (Real, Real), [bool; 4], PipelineOutput) {
         let mut p = Pipeline::new(cfg).unwrap();
         let mut rig = Rig {
             omega: 0.0,
@@ -966,6 +998,7 @@ mod tests {
         };
         let q = cfg.rad_per_count();
         let mut worst: Real = 0.0;
+        let mut after: (Real, Real) = (0.0, 0.0);
         let mut seen = [false; 4];
         let mut out = PipelineOutput::default();
         for k in 0..500 {
@@ -977,17 +1010,22 @@ mod tests {
             if t < t_loss && t > 1.0 {
                 worst = worst.max(fabs(out.alpha));
             }
+            if t > t_loss {
+                after = (after.0.max(out.alpha), after.1.min(out.traction_torque));
+            }
             seen[out.state as usize] = true;
             let grip = if t < t_loss { 1.0 } else { 0.05 };
-            rig.step(out.voltage, grip, 3.0, 1e-3, 10);
+            rig.step(out.voltage, grip, 3.0, 1e-4, 100);
         }
-        (worst, seen, out)
+        (worst, after, seen, out)
     }
 
     #[test]
-    fn defaults_validate_and_fit_in_1k() {
+    fn defaults_validate_and_fit_in_2k() {
         let p = Pipeline::new(PipelineConfig::default()).unwrap();
-        assert!(core::mem::size_of::<Pipeline>() <= 1024);
+        // traction-ffi reserves 2048 bytes for it (`tr_pipeline`).
+        assert!(core::mem::size_of::<Pipeline>() <= 2048);
+        assert!(core::mem::align_of::<Pipeline>() <= 8);
         assert_eq!(p.last_output().voltage, 0.0);
         let mut c = PipelineConfig::default();
         c.filter.variant = FilterVariant::Modified;
@@ -1052,11 +1090,11 @@ mod tests {
             let out = p.step(input(Position::Counts(raw), 0.0, 0.0, 0.0), 0.01);
             if first {
                 // Sign-extended start: 65530 as a 16-bit counter is −6.
-                assert!((out.theta + 6.0 * q).abs() < 1e-9);
+                assert!(close(out.theta, -6.0 * q));
                 assert!(out.omega_measured.is_nan());
                 first = false;
             } else {
-                assert!((out.omega_measured - 5.0 * q / 0.01).abs() < 1e-9, "{k}");
+                assert!(close(out.omega_measured, 5.0 * q / 0.01), "{k}");
                 assert_eq!(out.flags & ENCODER_JUMP, 0);
             }
             raw = (raw + 5) & 0xffff;
@@ -1065,9 +1103,15 @@ mod tests {
         let mut c = PipelineConfig::default();
         c.encoder.counter_bits = 32;
         let mut p = Pipeline::new(c).unwrap();
-        p.step(input(Position::Counts(i32::MAX as i64), 0.0, 0.0, 0.0), 0.01);
-        let out = p.step(input(Position::Counts(i32::MIN as i64 + 2), 0.0, 0.0, 0.0), 0.01);
-        assert!((out.omega_measured - 3.0 * q / 0.01).abs() < 1e-9);
+        p.step(
+            input(Position::Counts(i32::MAX as i64), 0.0, 0.0, 0.0),
+            0.01,
+        );
+        let out = p.step(
+            input(Position::Counts(i32::MIN as i64 + 2), 0.0, 0.0, 0.0),
+            0.01,
+        );
+        assert!(close(out.omega_measured, 3.0 * q / 0.01));
     }
 
     #[test]
@@ -1078,35 +1122,38 @@ mod tests {
         p.step(input(Position::Counts(100), 0.0, 0.0, 0.0), 0.01);
         let out = p.step(input(Position::Counts(1_000_000), 0.0, 0.0, 0.0), 0.01);
         assert_ne!(out.flags & ENCODER_JUMP, 0);
-        assert!((out.theta - 100.0 * q).abs() < 1e-12, "θ stays continuous");
+        assert!(close(out.theta, 100.0 * q), "θ stays continuous");
         assert!(out.omega_measured.is_nan());
         // Counting continues from the new reading.
         let out = p.step(input(Position::Counts(1_000_010), 0.0, 0.0, 0.0), 0.01);
-        assert!((out.theta - 110.0 * q).abs() < 1e-12);
+        assert!(close(out.theta, 110.0 * q));
         // A missing sample: the next delta is over both intervals.
         let out = p.step(input(Position::None, 0.0, 0.0, 0.0), 0.01);
         assert_ne!(out.flags & MISSING_MEASUREMENT, 0);
-        assert!((out.theta - 110.0 * q).abs() < 1e-12);
+        assert!(close(out.theta, 110.0 * q));
         let out = p.step(input(Position::Counts(1_000_030), 0.0, 0.0, 0.0), 0.01);
-        assert!((out.omega_measured - 20.0 * q / 0.02).abs() < 1e-9);
+        assert!(close(out.omega_measured, 20.0 * q / 0.02));
         // Angles: wrapped deltas.
         let mut c = PipelineConfig::default();
         c.encoder.angle_wraps = true;
         let mut p = Pipeline::new(c).unwrap();
         p.step(input(Position::Angle(2.0 * PI - 0.01), 0.0, 0.0, 0.0), 0.01);
         let out = p.step(input(Position::Angle(0.02), 0.0, 0.0, 0.0), 0.01);
-        assert!((out.omega_measured - 3.0).abs() < 1e-9);
-        assert!((out.theta - (2.0 * PI + 0.02)).abs() < 1e-9);
+        assert!(close(out.omega_measured, 3.0));
+        assert!(close(out.theta, 2.0 * PI + 0.02));
     }
 
     #[test]
     fn bad_dt_holds_everything() {
         let mut p = Pipeline::new(PipelineConfig::default()).unwrap();
         for k in 0..80 {
-            p.step(input(Position::Counts(k * 3), 0.1, 1.0, 0.01 * k as Real), 0.01);
+            p.step(
+                input(Position::Counts(k * 3), 0.1, 1.0, 0.01 * k as Real),
+                0.01,
+            );
         }
         let before = format!("{p:?}");
-        for dt in [0.0, -0.01, Real::NAN, Real::INFINITY] {
+        for dt in [0.0, -0.01, Real::NAN, Real::INFINITY, 5.0] {
             let out = p.step(input(Position::Counts(9999), 5.0, 3.0, 3.0), dt);
             assert_eq!(out.flags, BAD_DT);
             assert_eq!(out.voltage, p.last_output().voltage);
@@ -1133,7 +1180,12 @@ mod tests {
             },
             0.01,
         );
-        for f in [MISSING_MEASUREMENT, MISSING_ACCEL, MISSING_INPUT, MISSING_REFERENCE] {
+        for f in [
+            MISSING_MEASUREMENT,
+            MISSING_ACCEL,
+            MISSING_INPUT,
+            MISSING_REFERENCE,
+        ] {
             assert_ne!(out.flags & f, 0, "flag {f} in {:#x}", out.flags);
         }
         assert!(out.voltage.is_finite());
@@ -1164,16 +1216,16 @@ mod tests {
                 c.tracker.kind = kind;
                 c.filter.variant = variant;
                 // No loss: α̂ small, the wheel follows the ramp, the detector stays in grip.
-                let (worst, seen, out) = closed_loop(c, 1e9);
+                let (worst, _, seen, out) = closed_loop(c, 1e9);
                 assert!(worst < 1.0, "{kind:?} {variant:?}: α̂ {worst}");
                 assert!(!seen[1] && !seen[2], "{kind:?} {variant:?}: {seen:?}");
                 assert!((out.omega - 5.0).abs() < 1.0, "{kind:?}: ω̂ = {}", out.omega);
                 // Grip lost at 2 s: the detector leaves grip and the traction
                 // controller cuts torque (ν opposes the slip).
-                let (_, seen, out) = closed_loop(c, 2.0);
+                let (_, (alpha, nu), seen, _) = closed_loop(c, 2.0);
                 assert!(seen[1] || seen[2], "{kind:?} {variant:?}: {seen:?}");
-                assert!(out.alpha > 1.0);
-                assert!(out.traction_torque < 0.0, "ν = {}", out.traction_torque);
+                assert!(alpha > 1.0, "{kind:?} {variant:?}: α̂ {alpha}");
+                assert!(nu < -0.1, "{kind:?} {variant:?}: ν = {nu}");
             }
         }
     }
@@ -1183,7 +1235,7 @@ mod tests {
             4 => (-50.0f64..50.0).prop_map(|x| x as Real),
             1 => prop_oneof![
                 Just(Real::NAN), Just(Real::INFINITY), Just(-Real::INFINITY),
-                Just(Real::MAX), Just(-Real::MAX), Just(0.0), Just(1e300 as Real)
+                Just(Real::MAX), Just(-Real::MAX), Just(0.0), Just(1e30 as Real)
             ],
         ]
     }

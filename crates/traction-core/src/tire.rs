@@ -63,19 +63,27 @@ impl MagicFormula {
 
     /// Slip κ_peak > 0 at which μ peaks: C·atan(φ) = π/2, i.e.
     /// (1 − E)Bκ + E·atan(Bκ) = tan(π/(2C)); solved by bisection (φ is monotone in κ
-    /// for E ≤ 1). Returns `Real::INFINITY` when C ≤ 1 (no peak: μ rises for ever).
+    /// for E ≤ 1). Returns `Real::INFINITY` when there is no peak and μ rises for
+    /// ever: C ≤ 1, or E = 1 (φ = atan(Bκ) < π/2) with atan(π/2)·C < π/2.
     pub fn peak_slip(&self) -> Real {
         if self.c <= 1.0 {
             return Real::INFINITY;
         }
         let target = tan(PI / (2.0 * self.c));
+        // sup φ = (1 − E)·∞ + E·π/2: finite only for E = 1.
+        if self.e >= 1.0 && 0.5 * PI <= target {
+            return Real::INFINITY;
+        }
         let f = |k: Real| {
             let bx = self.b * k;
             (1.0 - self.e) * bx + self.e * atan(bx) - target
         };
         let (mut lo, mut hi): (Real, Real) = (0.0, 1.0);
         let mut n = 0;
-        while f(hi) < 0.0 && n < 60 {
+        while f(hi) < 0.0 {
+            if n == 100 {
+                return Real::INFINITY;
+            }
             hi *= 2.0;
             n += 1;
         }
@@ -90,7 +98,8 @@ impl MagicFormula {
         0.5 * (lo + hi)
     }
 
-    /// Peak friction coefficient μ(κ_peak) (equal to D when a peak exists).
+    /// Peak friction coefficient μ(κ_peak) (equal to D when a peak exists); when μ
+    /// has no peak, μ at full slip κ = 1.
     pub fn peak_mu(&self) -> Real {
         let k = self.peak_slip();
         if k.is_finite() {

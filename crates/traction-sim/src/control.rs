@@ -137,8 +137,8 @@ pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
     s.controller.validate()?;
     let model = nominal_model(s);
     let c = &s.controller;
-    let actuator = Actuator::new(model.input_gain, s.motor.voltage_limit)
-        .map_err(|e| prefixed(e, "motor"))?;
+    let actuator =
+        Actuator::new(model.input_gain, s.motor.voltage_limit).map_err(|e| prefixed(e, "motor"))?;
     let tr = &c.traction;
     let bound_damping = tr.bound_damping.unwrap_or(model.damping);
     let mk = |i: usize| -> Result<WheelController, ScenarioError> {
@@ -311,11 +311,8 @@ impl WheelController {
         };
         let tau = out.tracker_torque;
         // --- traction correction: φ = τ + ν (eq. 42)
-        match &mut self.traction {
-            TractionBlock::None => {
-                out.torque = tau;
-                out.voltage = own_voltage;
-            }
+        let corrected = match &mut self.traction {
+            TractionBlock::None => None,
             TractionBlock::SlipVelocity(c) => {
                 let o = c.step(
                     traction::Input {
@@ -325,10 +322,10 @@ impl WheelController {
                     dt,
                 );
                 out.flags |= o.flags;
-                self.apply(&mut out, o.nu, o.torque, o.voltage, tau, dt);
                 out.w = o.w;
                 out.bound = c.config().neighbourhood_bound(tau, self.bound_damping);
                 out.bound_thesis = self.bound_thesis;
+                Some((o.nu, o.torque, o.voltage))
             }
             TractionBlock::SlipRatio(c) => {
                 let o = c.step(
@@ -340,9 +337,16 @@ impl WheelController {
                     dt,
                 );
                 out.flags |= o.flags;
-                self.apply(&mut out, o.nu, o.torque, o.voltage, tau, dt);
                 out.w = o.s;
+                Some((o.nu, o.torque, o.voltage))
             }
+        };
+        match corrected {
+            None => {
+                out.torque = tau;
+                out.voltage = own_voltage;
+            }
+            Some((nu, phi, u)) => self.apply(&mut out, nu, phi, u, tau, dt),
         }
         out
     }
@@ -354,10 +358,12 @@ mod tests {
     use crate::run::simulate;
     use crate::scenario::Scenario;
 
+    /// carpet_free with the SMC tracker (thesis gains), the gearbox friction
+    /// (breakaway 0.15 N·m) as the matched load bound and the sample-rate layer.
     fn free_smc(extra: &str) -> Scenario {
         let text = format!(
             "[tether]\nenabled = false\n[controller]\nkind = \"sliding_mode\"\n\
-             [controller.sliding_mode]\ndiscrete_layer = true\n{extra}"
+             [controller.sliding_mode]\ndiscrete_layer = true\ndisturbance_bound = 0.15\n{extra}"
         );
         Scenario::from_toml(&text).unwrap()
     }
@@ -386,13 +392,16 @@ mod tests {
         (max_ramp, max_plateau, sum / n as f64)
     }
 
-    /// Bounds for the free-running SMC on carpet (ramp 3 rad/s² to 5 rad/s):
-    /// the ramp needs ≈ J·3 + B·ω + friction ≈ 0.3 N·m, well within the actuator,
-    /// so the tracking error is set by the stick-slip of the gearbox at the start
-    /// and by ω̂'s lag and encoder quantisation, not by saturation.
-    const MAX_RAMP: f64 = 0.6; // rad/s (12 % of the plateau)
-    const MAX_PLATEAU: f64 = 0.5; // rad/s, single samples (encoder/filter noise)
-    const MEAN_PLATEAU: f64 = 0.1; // rad/s (2 %)
+    /// Bounds for the free-running SMC on carpet (ramp 3 rad/s² from 1 s to
+    /// 5 rad/s), true wheel speed vs θ̇_r. The ramp needs ≈ J·3 + B·ω + friction
+    /// ≤ 0.3 N·m, well within the actuator (1.4 N·m), so the error is set by the
+    /// gearbox's breakaway at the ramp start (the wheel jumps when the torque passes
+    /// 0.15 N·m; measured ≤ 0.72 rad/s after 0.3 s, the worst case being Ĵ 20 %
+    /// low, i.e. the plant at the edge of the ±25 % box), then by ω̂'s lag and
+    /// encoder quantisation (measured ≤ 0.11 rad/s on the plateau, mean ≤ 0.04 rad/s).
+    const MAX_RAMP: f64 = 0.8; // rad/s, ramp from start + 0.3 s (16 % of the plateau)
+    const MAX_PLATEAU: f64 = 0.15; // rad/s, single samples, from plateau + 0.5 s (3 %)
+    const MEAN_PLATEAU: f64 = 0.05; // rad/s (1 %)
 
     #[test]
     fn smc_follows_reference_nominal_and_with_model_error() {
@@ -408,6 +417,7 @@ mod tests {
             ));
             let (ramp, plateau, mean) = tracking(&s, 1);
             let case = (dj, db);
+            eprintln!("{case:?}: ramp {ramp:.3}, plateau {plateau:.3}, mean {mean:.3} rad/s");
             assert!(ramp < MAX_RAMP, "{case:?}: ramp |e| = {ramp}");
             assert!(plateau < MAX_PLATEAU, "{case:?}: plateau |e| = {plateau}");
             assert!(mean < MEAN_PLATEAU, "{case:?}: mean plateau |e| = {mean}");
@@ -429,30 +439,99 @@ mod tests {
     }
 
     #[test]
-    fn traction_controller_bounds_slip_on_the_tethered_rig() {
-        let base = "[controller]\nkind = \"sliding_mode\"\n[controller.sliding_mode]\n\
-                    discrete_layer = true\ndisturbance_bound = 0.8\n\
-                    [reference]\ntarget = 7.5\n[timing]\nduration = 7.0\n";
-        let off = Scenario::from_toml(base).unwrap();
-        let on = Scenario::from_toml(&format!(
-            "{base}[controller.traction]\nkind = \"slip_velocity\"\n"
-        ))
-        .unwrap();
-        let tail_mean = |s: &Scenario| {
-            let r = simulate(s, 0).unwrap();
-            let a = r.get("est.augmented.right.alpha").unwrap();
-            let n = a.len();
-            a[n - 100..].iter().sum::<f64>() / 100.0
+    fn table2_rig_bounds_slip_and_records_the_controller() {
+        // The shipped Table 2 rig (experiment 5), shortened; and with the traction
+        // controller off (row 7).
+        let text = include_str!("../../../scenarios/table2.toml");
+        let on = Scenario::from_toml(text).unwrap();
+        let mut off = on.clone();
+        off.controller.traction.kind = TractionKind::None;
+        let run = |s: &Scenario| simulate(s, 0).unwrap();
+        let tail_mean = |r: &crate::Record, col: &str| {
+            let a = r.get(col).unwrap();
+            a[a.len() - 200..].iter().sum::<f64>() / 200.0
         };
-        let (a_off, a_on) = (tail_mean(&off), tail_mean(&on));
-        assert!(a_off > 5.0, "off: α_ss = {a_off}");
-        assert!(a_on < 0.5 * a_off, "on: α_ss = {a_on} vs off {a_off}");
+        let (r_on, r_off) = (run(&on), run(&off));
+        for w in ["right", "left"] {
+            let col = format!("est.augmented.{w}.alpha");
+            let (a_on, a_off) = (tail_mean(&r_on, &col), tail_mean(&r_off, &col));
+            assert!(a_off > 6.0, "{w} off: α_ss = {a_off}");
+            assert!(
+                a_on < 2.5 && a_on < 0.45 * a_off,
+                "{w} on: {a_on} vs off {a_off}"
+            );
+            // Inside both predicted neighbourhoods.
+            let b = tail_mean(&r_on, &format!("ctrl.{w}.bound"));
+            let bt = tail_mean(&r_on, &format!("ctrl.{w}.bound_thesis"));
+            assert!(a_on < b && b < bt, "α {a_on}, tanh bound {b}, eq. 51 {bt}");
+        }
+        // φ = τ + ν within the actuator; |ν| ≤ η·|τ| (η = 1: at most cancels the
+        // tracker; the smoothed ν lags, so compare with the largest |τ| so far).
+        let tau = r_on.get("ctrl.right.tracker_torque").unwrap();
+        let nu = r_on.get("ctrl.right.nu").unwrap();
+        let phi = r_on.get("ctrl.right.torque").unwrap();
+        let limit = nominal_model(&on).input_gain * on.motor.voltage_limit;
+        let mut tau_max: f64 = 0.0;
+        for k in 0..tau.len() {
+            tau_max = tau_max.max(tau[k].abs());
+            assert!(phi[k].abs() <= limit + 1e-12);
+            assert!(
+                nu[k].abs() <= tau_max + 1e-12,
+                "ν = {} > max|τ| {tau_max}",
+                nu[k]
+            );
+        }
+        assert!(r_on
+            .get("ctrl.right.s")
+            .unwrap()
+            .iter()
+            .all(|x| x.is_finite()));
+        assert!(r_off
+            .get("ctrl.right.nu")
+            .unwrap()
+            .iter()
+            .all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn missing_slip_with_smoothing_never_raises_the_torque() {
+        let s = Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).unwrap();
+        let mut c = build(&s).unwrap();
+        let mut x = ControlInput {
+            theta: 0.0,
+            omega: 2.0,
+            ground_speed: 0.0,
+            alpha: 2.0,
+            theta_ref: 5.0,
+            omega_ref: 7.0,
+            accel_ref: 0.0,
+        };
+        let mut last = ControlOutput::default();
+        for _ in 0..50 {
+            last = c[0].step(x, 0.01);
+        }
+        assert!(last.nu < 0.0 && last.torque > 0.0);
+        x.alpha = f64::NAN;
+        for k in 0..50 {
+            x.theta_ref += 0.07; // the tracker pushes harder and harder
+            let o = c[0].step(x, 0.01);
+            assert_ne!(o.flags & flags::MISSING_SLIP, 0);
+            assert!(
+                o.torque.abs() <= last.torque.abs() + 1e-12,
+                "step {k}: {}",
+                o.torque
+            );
+            assert!(o.voltage.is_finite());
+        }
     }
 
     #[test]
     fn validation_names_the_fields() {
         let cases = [
-            ("[controller.traction]\neta = -1.0\n", "controller.traction.eta"),
+            (
+                "[controller.traction]\neta = -1.0\n",
+                "controller.traction.eta",
+            ),
             (
                 "[controller.traction]\nepsilon = 0.0\n",
                 "controller.traction.epsilon",

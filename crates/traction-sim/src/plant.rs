@@ -84,8 +84,14 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// Build from a validated scenario.
+    /// Build from a validated scenario (nominal surface).
     pub fn new(s: &Scenario) -> Result<Self, ScenarioError> {
+        Self::with_grip(s, [1.0, 1.0])
+    }
+
+    /// Build with each wheel's peak friction D scaled by `grip` = [right, left]
+    /// (the run-to-run spread of the surface, drawn by the caller).
+    pub fn with_grip(s: &Scenario, grip: [f64; 2]) -> Result<Self, ScenarioError> {
         let mf = s.magic_formula()?;
         let m = &s.motor;
         let mm = &s.mismatch;
@@ -108,12 +114,12 @@ impl Plant {
                 mf: tire,
             })
         };
-        let right = wheel(0.0, 0.0, 0.0, 0.0)?;
+        let right = wheel(0.0, 0.0, 0.0, grip[0] - 1.0)?;
         let left = wheel(
             mm.torque_per_volt,
             mm.friction,
             mm.normal_load,
-            mm.peak_friction,
+            (1.0 + mm.peak_friction) * grip[1] - 1.0,
         )?;
         // Start in static equilibrium: the tread deflections carry the tether
         // preload (a robot placed on the ground and let settle before the run).

@@ -1,13 +1,13 @@
 //! The closed loop: plant at `plant_rate`, sensors sampled and controllers run at
 //! `control_rate` with a zero-order hold on the voltage, both filter variants on
 //! the same data, ground truth recorded with every sample.
+use crate::control::{ControlInput, ControlOutput};
 use crate::estimator::{Variant, WheelChain};
 use crate::plant::Plant;
 use crate::scenario::{Scenario, ScenarioError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use crate::control::{ControlInput, ControlOutput};
 use traction_core::detect::TractionDetector;
 use traction_core::estimate::accel::{AccelConditioner, AccelSample};
 use traction_core::estimate::kalman::{SpeedMeasurement, SpeedNoise};
@@ -202,8 +202,13 @@ pub fn nominal_model(s: &Scenario) -> WheelModel {
 pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
     s.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut plant = Plant::new(s)?;
     let mut sensors = Sensors::new(s, &mut rng);
+    let spread = s.surface.peak_friction_spread;
+    let grip = [0, 1].map(|_| {
+        let n: f64 = StandardNormal.sample(&mut rng);
+        1.0 + spread * n.clamp(-3.0, 3.0)
+    });
+    let mut plant = Plant::with_grip(s, grip)?;
     let r = s.robot.wheel_radius;
     let tc = 1.0 / s.timing.control_rate;
     let sub = (s.timing.plant_rate / s.timing.control_rate).round() as usize;

@@ -203,6 +203,10 @@ pub struct Surface {
     pub contact_damping: f64,
     /// Floor of the slip normaliser v_ε [m/s], [1e-5, 0.1] (DESIGN.md 3.1). Default 0.002.
     pub slip_floor: f64,
+    /// Run-to-run spread of each wheel's peak friction D: relative standard
+    /// deviation of a Gaussian draw per wheel and seed (clipped at ±3σ) [-],
+    /// [0, 0.3]. Default 0.02: no two runs on a real carpet are the same.
+    pub peak_friction_spread: f64,
 }
 
 impl Default for Surface {
@@ -216,6 +220,7 @@ impl Default for Surface {
             relaxation_length: 0.01,
             contact_damping: 40.0,
             slip_floor: 0.002,
+            peak_friction_spread: 0.02,
         }
     }
 }
@@ -579,8 +584,9 @@ pub struct Traction {
     /// the rate is entered positive. Default 0.2.
     pub decay_rate: f64,
     /// Slip-scaling inertia Ĵ_s of w [kg·m²], (0, 1000]: a tuning scale, not the
-    /// wheel's inertia (DESIGN.md 3.8). Default 0.5 (calibrated on Table 2's
-    /// experiment 5 alone, see scenarios/table2.toml).
+    /// wheel's inertia (DESIGN.md 3.8); w depends on ε·Ĵ_s only, so Ĵ_s sets the
+    /// scale of ε. Default 1.0 (calibrated on Table 2's experiment 5 alone, see
+    /// scenarios/table2.toml).
     pub slip_inertia: f64,
     /// Damping B of the α model used for the eq. 51 bound [N·m·s/rad], [0, 1e3];
     /// omitted = the model's B̂ (motor damping incl. back-EMF, with model error).
@@ -611,7 +617,7 @@ impl Default for Traction {
             epsilon: 5.0,
             eta: 1.0,
             decay_rate: 0.2,
-            slip_inertia: 0.5,
+            slip_inertia: 1.0,
             bound_damping: None,
             smoothing: 0.0,
             lambda_target: 0.2,
@@ -891,6 +897,12 @@ impl Scenario {
         check("surface.relaxation_length", s.relaxation_length, 1e-4, 1.0)?;
         check("surface.contact_damping", s.contact_damping, 0.0, 1e4)?;
         check("surface.slip_floor", s.slip_floor, 1e-5, 0.1)?;
+        check(
+            "surface.peak_friction_spread",
+            s.peak_friction_spread,
+            0.0,
+            0.3,
+        )?;
         let g = &self.terrain;
         check("terrain.static_resistance", g.static_resistance, 0.0, 1e4)?;
         check(
@@ -980,19 +992,23 @@ impl Scenario {
                     / self.surface.relaxation_length,
             ),
         ];
-        for (name, rate) in modes {
-            if rate * h > 0.5 {
-                return Err(ScenarioError {
-                    field: "timing.plant_rate".into(),
-                    message: format!(
-                        "{} Hz is too slow for this contact: the {name} mode is {rate:.0} 1/s, \
-                         which needs plant_rate ≥ {:.0} Hz for a stable integration \
-                         (or a longer surface.relaxation_length / smaller contact_damping)",
-                        self.timing.plant_rate,
-                        (rate / 0.5).ceil()
-                    ),
-                });
-            }
+        // Name the stiffest mode, so that the rate it asks for is enough for all.
+        let (name, rate) =
+            modes
+                .iter()
+                .copied()
+                .fold(("", 0.0_f64), |best, m| if m.1 > best.1 { m } else { best });
+        if rate * h > 0.5 {
+            return Err(ScenarioError {
+                field: "timing.plant_rate".into(),
+                message: format!(
+                    "{} Hz is too slow for this contact: the {name} mode is {rate:.0} 1/s, \
+                     which needs plant_rate ≥ {:.0} Hz for a stable integration \
+                     (or a longer surface.relaxation_length / smaller contact_damping)",
+                    self.timing.plant_rate,
+                    (rate / 0.5).ceil()
+                ),
+            });
         }
         Ok(())
     }

@@ -11,6 +11,10 @@ Typical use::
     tl = build_timeline(log, robot)                          # t, omega_meas, u, accel_forward
     cfg_json = robot.estimator_config_json()                 # for the native estimator
 
+The whole chain (estimation per wheel, events, outputs) is :mod:`traction.analysis`
+(``traction analyze``). ``sim_robot_config(scenario.resolved)`` is the robot of a
+simulated run, whose log ``traction sim --log csv|rosbag`` writes.
+
 This subpackage does not import the native extension: it works without it.
 """
 
@@ -28,7 +32,14 @@ from .robot import (
 )
 from .streams import LogData, ReadReport, Stream, StreamReport, WheelLog
 from .timeline import Timeline, TimelineWheel, build_timeline
-from .writers import Event, write_results, write_sim_log_bag, write_sim_log_csv
+from .writers import (
+    Event,
+    robot_toml_path,
+    sim_robot_config,
+    write_results,
+    write_sim_log_bag,
+    write_sim_log_csv,
+)
 
 __all__ = [
     "CalibrationConfig",
@@ -53,6 +64,8 @@ __all__ = [
     "read_bag",
     "read_csv",
     "read_log",
+    "robot_toml_path",
+    "sim_robot_config",
     "write_results",
     "write_sim_log_bag",
     "write_sim_log_csv",

@@ -22,8 +22,16 @@ ROS 2 bags (:func:`read_bag`)
     can parse is rejected as undecodable (counted). Bags without embedded message
     definitions use the ROS 2 Humble type store.
 
-Not done: streaming. A log is read into memory (a 1 M-message bag of JointState +
-Imu is a few hundred MB of raw CDR while decoding).
+Memory: bags are decoded in batches of :data:`traction.logs._mcap.BATCH` messages
+and only the numbers are kept (8 bytes per value: a JointState of two wheels is 5
+values, an Imu 7), never the raw messages of the whole bag. MCAP storage (the rosbag2
+default) is read by a lean reader (:mod:`traction.logs._mcap`, memory-mapped, one
+chunk at a time) that is several times faster than ``rosbags``' message iterator;
+SQLite bags, compressed bags and any file the lean reader does not accept go through
+``rosbags`` (still in batches). CSV files are parsed whole (pyarrow), only the
+columns ROBOT.toml asks for. The decoded streams, the timeline and the estimates are
+arrays over the whole log: memory grows with the log's length (about 100 bytes per
+timeline step and wheel), which is what bounds the size of a log that can be analysed.
 """
 
 from __future__ import annotations
@@ -32,10 +40,11 @@ import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from . import _cdr
+from . import _cdr, _mcap
 from .errors import LogError
 from .robot import STANDARD_GRAVITY, RobotConfig, WheelConfig
 from .streams import (
@@ -452,10 +461,10 @@ def read_bag(path: str | Path, robot: RobotConfig) -> LogData:
             what[topic] = f"wheel {w.name!r} {kind}, wheels[].{kind}_topic"
     need[robot.imu.topic] = _IMU
     what[robot.imu.topic] = "imu.topic"
+    joints: dict[str, list[str]] = {}
+    for w in robot.wheels:
+        joints.setdefault(w.joint_topic, []).append(w.joint)
 
-    raws: dict[str, list[bytes]] = {t: [] for t in need}
-    recv: dict[str, list[int]] = {t: [] for t in need}
-    count = 0
     try:
         reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
@@ -472,26 +481,70 @@ def read_bag(path: str | Path, robot: RobotConfig) -> LogData:
                 raise LogError(f"missing topic {topic!r} ({what[topic]}); the bag has: {listing}")
             if topics[topic] != msgtype:
                 raise LogError(f"topic {topic!r} is {topics[topic]}, expected {msgtype}")
-        conns = [c for c in reader.connections if c.topic in need]
-        try:
-            for conn, ts, raw in reader.messages(connections=conns):
-                raws[conn.topic].append(bytes(raw))
-                recv[conn.topic].append(ts)
-                count += 1
-        except LogError:
-            raise
-        except Exception as err:  # noqa: BLE001
-            raise LogError(
-                f"bag {str(p)!r} is truncated or corrupt: reading stopped after {count} "
-                f"messages: {type(err).__name__}: {err}{_hint(p)}"
-            ) from None
         deser = reader.deserialize
-        return _decode_bag(p, robot, raws, recv, deser)
+
+        def fresh() -> dict[str, _TopicDecoder]:
+            return {t: _TopicDecoder(m, joints.get(t, []), deser) for t, m in need.items()}
+
+        decoders = None
+        files = _mcap_files(p, reader)
+        if files is not None:
+            decoders = fresh()
+            try:
+                for f in files:
+                    for raws, stamps in _mcap.iter_batches(f, set(need)):
+                        for topic, r in raws.items():
+                            decoders[topic].add(r, stamps[topic])
+            except Exception:  # noqa: BLE001 - anything odd: let rosbags read it (and judge)
+                decoders = None
+        if decoders is None:
+            decoders = fresh()
+            conns = [c for c in reader.connections if c.topic in need]
+            buf: dict[str, list[bytes]] = {t: [] for t in need}
+            rcv: dict[str, list[int]] = {t: [] for t in need}
+            count = 0
+            try:
+                for conn, ts, raw in reader.messages(connections=conns):
+                    buf[conn.topic].append(bytes(raw))
+                    rcv[conn.topic].append(ts)
+                    count += 1
+                    if count % _mcap.BATCH == 0:
+                        for t in need:
+                            decoders[t].add(buf[t], rcv[t])
+                            buf[t], rcv[t] = [], []
+            except Exception as err:  # noqa: BLE001
+                raise LogError(
+                    f"bag {str(p)!r} is truncated or corrupt: reading stopped after {count} "
+                    f"messages: {type(err).__name__}: {err}{_hint(p)}"
+                ) from None
+            for t in need:
+                decoders[t].add(buf[t], rcv[t])
+        decoded = {t: d.finish() for t, d in decoders.items()}
+        return _decode_bag(p, robot, decoded)
     finally:
         try:
             reader.close()
         except Exception:  # noqa: BLE001,S110 - closing a broken bag must not mask the error
             pass
+
+
+def _mcap_files(p: Path, reader) -> list[Path] | None:
+    """The MCAP files of a bag if the fast reader applies (uncompressed rosbag2 MCAP)."""
+    if p.suffix == ".mcap" and p.is_file():
+        return [p]
+    if not p.is_dir():
+        return None
+    try:
+        (r2,) = reader.readers
+        st = getattr(r2, "storage", r2)  # rosbags >= 0.11 wraps the directory reader
+        if st.metadata.compression_mode:
+            return None
+        paths = [Path(s.path) for s in st.storages]
+    except (AttributeError, ValueError, TypeError):
+        return None
+    if not paths or any(q.suffix != ".mcap" for q in paths):
+        return None
+    return paths
 
 
 def _hint(p: Path) -> str:
@@ -516,15 +569,87 @@ def _stamp_of(msg: object) -> int:
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
 
-def _decode_bag(p, robot, raws, recv, deser) -> LogData:
+class _TopicDecoder:
+    """Decode one topic's messages batch by batch into numeric arrays.
+
+    Each batch of raw CDR is decoded in bulk (:mod:`traction.logs._cdr`), the messages
+    it cannot parse go through ``rosbags`` one by one, and only the numbers are kept:
+    the raw bytes of a batch are dropped once it is decoded.
+    """
+
+    def __init__(self, msgtype: str, joints: Sequence[str], deser):
+        self.msgtype = msgtype
+        self.joints = list(joints)
+        self.deser = deser
+        self.parts: list[dict[str, np.ndarray]] = []
+        self.names_seen: set[str] = set()
+        self.n = 0
+
+    def add(self, raws: list[bytes], recv_ns: Sequence[int] | np.ndarray) -> None:
+        if not len(raws):
+            return
+        recv = np.asarray(recv_ns, dtype=np.int64)
+        deser = self.deser
+        if self.msgtype == _IMU:
+            stamp, accel, gyro, ok = _cdr.decode_imu(raws)
+            for i, m in _fallback(raws, ~ok, _IMU, deser).items():
+                stamp[i] = _stamp_of(m)
+                la, av = m.linear_acceleration, m.angular_velocity  # type: ignore[attr-defined]
+                accel[i] = (la.x, la.y, la.z)
+                gyro[i] = (av.x, av.y, av.z)
+                ok[i] = True
+            part = {"stamp": stamp, "accel": accel, "gyro": gyro, "ok": ok}
+        elif self.msgtype == _JOINT_STATE:
+            batch = _cdr.decode_joint_states(raws, self.joints)
+            for i, m in _fallback(raws, ~batch.ok, _JOINT_STATE, deser).items():
+                batch.ok[i] = True
+                batch.stamp_ns[i] = _stamp_of(m)
+                names = list(m.name)  # type: ignore[attr-defined]
+                batch.names_seen.update(names)
+                for jn in self.joints:
+                    if jn in names:
+                        k = names.index(jn)
+                        j = batch.joints[jn]
+                        j["present"][i] = True
+                        for f in ("position", "velocity", "effort"):
+                            arr = getattr(m, f)
+                            if len(arr) == len(names):
+                                j[f][i] = arr[k]
+                                j[f"has_{f}"][i] = True
+            self.names_seen.update(batch.names_seen)
+            part = {"stamp": batch.stamp_ns, "ok": batch.ok}
+            for jn in self.joints:
+                for k, arr in batch.joints[jn].items():
+                    part[f"{jn}\0{k}"] = arr
+        else:
+            data, ok = _cdr.decode_float64(raws)
+            for i, m in _fallback(raws, ~ok, _FLOAT64, deser).items():
+                data[i] = m.data  # type: ignore[attr-defined]
+                ok[i] = True
+            part = {"data": data, "ok": ok}
+        part["recv"] = recv
+        self.parts.append(part)
+        self.n += len(raws)
+
+    def finish(self) -> dict[str, Any]:
+        """The concatenated arrays (``n``, ``names_seen`` and the decoded fields)."""
+        out: dict[str, Any] = {"n": self.n, "names_seen": self.names_seen}
+        if self.parts:
+            for k in self.parts[0]:
+                out[k] = np.concatenate([q[k] for q in self.parts])
+        self.parts = []
+        return out
+
+
+def _decode_bag(p, robot, dec) -> LogData:
     report = ReadReport()
     gap = robot.log.gap_periods
-    for topic, r in raws.items():
-        if not r:
+    for topic, d in dec.items():
+        if not d["n"]:
             raise LogError(f"empty log: topic {topic!r} has no messages in {str(p)!r}")
 
     def choose_stamps(topic: str, header_ns: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        rc = np.asarray(recv[topic], dtype=np.int64)
+        rc = dec[topic]["recv"]
         if robot.log.stamp == "receive":
             return rc
         if ok.any() and not header_ns[ok].any():
@@ -534,13 +659,8 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
 
     # ---- IMU
     topic = robot.imu.topic
-    stamp, accel, gyro, ok = _cdr.decode_imu(raws[topic])
-    for i, m in _fallback(raws[topic], ~ok, _IMU, deser).items():
-        stamp[i] = _stamp_of(m)
-        la, av = m.linear_acceleration, m.angular_velocity  # type: ignore[attr-defined]
-        accel[i] = (la.x, la.y, la.z)
-        gyro[i] = (av.x, av.y, av.z)
-        ok[i] = True
+    d = dec[topic]
+    stamp, accel, gyro, ok = d["stamp"], d["accel"], d["gyro"], d["ok"]
     pending: list[tuple[str, str, str, np.ndarray, np.ndarray, dict]] = []
     st = choose_stamps(topic, stamp, ok)
     for k, a in enumerate("xyz"):
@@ -571,33 +691,19 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
         by_topic.setdefault(w.joint_topic, []).append(w)
     wheel_plan: dict[str, tuple[WheelConfig, str]] = {}
     for topic, ws in by_topic.items():
-        batch = _cdr.decode_joint_states(raws[topic], [w.joint for w in ws])
-        fixed = _fallback(raws[topic], ~batch.ok, _JOINT_STATE, deser)
-        for i, m in fixed.items():
-            batch.ok[i] = True
-            batch.stamp_ns[i] = _stamp_of(m)
-            names = list(m.name)  # type: ignore[attr-defined]
-            batch.names_seen.update(names)
-            for w in ws:
-                if w.joint in names:
-                    k = names.index(w.joint)
-                    j = batch.joints[w.joint]
-                    j["present"][i] = True
-                    for f in ("position", "velocity", "effort"):
-                        arr = getattr(m, f)
-                        if len(arr) == len(names):
-                            j[f][i] = arr[k]
-                            j[f"has_{f}"][i] = True
-        st = choose_stamps(topic, batch.stamp_ns, batch.ok)
+        d = dec[topic]
+        names_seen = d["names_seen"]
+        st = choose_stamps(topic, d["stamp"], d["ok"])
+        batch_ok = d["ok"]
         for w in ws:
-            j = batch.joints[w.joint]
+            j = {k.split("\0", 1)[1]: v for k, v in d.items() if k.startswith(w.joint + "\0")}
             if not j["present"].any():
-                seen = ", ".join(sorted(batch.names_seen)) or "none"
+                seen = ", ".join(sorted(names_seen)) or "none"
                 raise LogError(
                     f"missing joint {w.joint!r} (wheel {w.name!r}, wheels[].joint) on "
                     f"{topic!r}; joint names in the bag: {seen}"
                 )
-            pres = j["present"] | ~batch.ok  # undecodable messages may have carried it: count
+            pres = j["present"] | ~batch_ok  # undecodable messages may have carried it: count
             if w.speed_source == "counts":
                 raise LogError(
                     f"wheel {w.name!r}: speed_source = 'counts' is not available in a "
@@ -613,7 +719,7 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
             if robot.motor is not None and robot.motor.input == "effort":
                 fields.append("effort")
             for f in fields:
-                pre = {UNDECODABLE: ~batch.ok[pres], FIELD_ABSENT: ~j[f"has_{f}"][pres]}
+                pre = {UNDECODABLE: ~batch_ok[pres], FIELD_ABSENT: ~j[f"has_{f}"][pres]}
                 suffix = {"position": "angle", "effort": "input"}.get(f, f)
                 sname = f"{w.name}.{suffix}"
                 pending.append((sname, f, f"{topic}[{w.joint}].{f}", st[pres], j[f][pres], pre))
@@ -622,16 +728,13 @@ def _decode_bag(p, robot, raws, recv, deser) -> LogData:
     if robot.motor is not None and robot.motor.input in ("voltage", "current"):
         for w in robot.wheels:
             topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
-            data, ok = _cdr.decode_float64(raws[topic])
-            for i, m in _fallback(raws[topic], ~ok, _FLOAT64, deser).items():
-                data[i] = m.data  # type: ignore[attr-defined]
-                ok[i] = True
+            data, ok = dec[topic]["data"], dec[topic]["ok"]
             pending.append(
                 (
                     f"{w.name}.input",
                     robot.motor.input,
                     topic,
-                    np.asarray(recv[topic], dtype=np.int64),
+                    dec[topic]["recv"],
                     data,
                     {UNDECODABLE: ~ok},
                 )

@@ -11,19 +11,22 @@ Results (:func:`write_results`), in ``out_dir``:
 * ``traction.mcap``: ``traction_msgs/msg/WheelSlip`` messages on
   ``/traction/<wheel>/slip``, stamped ``time_origin_ns + t``, with the message
   definition embedded (ros2msg), so Foxglove and PlotJuggler decode it without the
-  package and show it next to the original bag on the same clock.
+  package and show it next to the original bag on the same clock. Written in bulk
+  (:func:`traction.logs._mcap.write_mcap`: zstd chunks, message indexes, summary).
 
 Simulated runs (:func:`write_sim_log_csv`, :func:`write_sim_log_bag`): a run is a
 dict of 1-D arrays at the controller rate: ``time`` [s], ``accel.x`` [m/s²,
 measured, forward, gravity included], per wheel ``<w>.position`` [rad],
 ``<w>.counts``, ``<w>.voltage`` [V] (optionally ``<w>.velocity`` [rad/s],
-``<w>.current`` [A], ``<w>.effort`` [N·m]); every other key (``truth.*``, ``est.*``, ``ctrl.*``, ``<w>.omega_meas``,
-... : what :func:`traction.simulate` adds) is ignored. Next to the log they write the ROBOT.toml that reads it back
-(:func:`robot_toml_path`: ``run.csv`` -> ``run.robot.toml``). :func:`sim_robot_config`
-is the RobotConfig of a scenario's simulated robot, equivalent to the simulator's own
-estimator, so analysing its log reproduces the in-simulation estimates. They are written in the robot's frame conventions (column names,
-topics, joint names, signs, forward axis from ROBOT.toml), so reading them back
-through the same ROBOT.toml gives the run's values.
+``<w>.current`` [A], ``<w>.effort`` [N·m]); every other key (``truth.*``, ``est.*``,
+``ctrl.*``, ``<w>.omega_meas``, ...: what :func:`traction.simulate` adds) is ignored.
+They are written in the robot's frame conventions (column names, topics, joint
+names, signs, forward axis from ROBOT.toml), so reading them back through the same
+ROBOT.toml gives the run's values. Next to the log they write that ROBOT.toml
+(:func:`robot_toml_path`: ``run.csv`` -> ``run.robot.toml``, bag ``run_bag/`` ->
+``run_bag.robot.toml``). :func:`sim_robot_config` is the RobotConfig of a scenario's
+simulated robot, equivalent to the simulator's own estimator, so analysing its log
+reproduces the in-simulation estimates (``traction sim SCENARIO --log csv|rosbag``).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _cdr
+from . import _cdr, _mcap
 from .robot import STANDARD_GRAVITY, RobotConfig
 
 __all__ = [
@@ -118,6 +121,7 @@ def write_results(
     time_origin_ns: int = 0,
     frame_id: str = "base_link",
     topic_prefix: str = "/traction",
+    units: Mapping[str, str] | None = None,
 ) -> dict[str, Path]:
     """Write per-wheel estimates (CSV, Parquet), events.json and an MCAP of WheelSlip.
 
@@ -139,6 +143,8 @@ def write_results(
         header.frame_id of the MCAP messages.
     topic_prefix : str
         MCAP topics are ``<topic_prefix>/<wheel>/slip``.
+    units : mapping of str to str, optional
+        Units of extra columns (Parquet field metadata), over the built-in ones.
 
     Returns
     -------
@@ -153,8 +159,6 @@ def write_results(
     import pyarrow as pa
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
-    from mcap.writer import CompressionType
-    from mcap.writer import Writer as McapWriter
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -184,6 +188,7 @@ def write_results(
         if unknown:
             raise ValueError(f"events for unknown wheel(s) {sorted(unknown)}")
 
+    unit_of = {**UNITS, **(units or {})}
     paths: dict[str, Path] = {}
     for wheel, est in estimates.items():
         cols: dict[str, Any] = {"time": pa.array(t)}
@@ -197,7 +202,7 @@ def write_results(
             else:
                 arr = pa.array(v.astype(np.float64) if v.dtype.kind != "b" else v)
             cols[c] = arr
-            fields.append(pa.field(c, arr.type, metadata={"unit": UNITS.get(c, "")}))
+            fields.append(pa.field(c, arr.type, metadata={"unit": unit_of.get(c, "")}))
         table = pa.Table.from_arrays(
             list(cols.values()),
             schema=pa.schema(
@@ -230,25 +235,27 @@ def write_results(
     if n and stamp_ns.min() < 0:
         raise ValueError("time_origin_ns + t must be >= 0 for MCAP log times")
     p_mcap = out / "traction.mcap"
-    with p_mcap.open("wb") as f:
-        w = McapWriter(f, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library="traction")
-        schema = w.register_schema(_cdr.WHEEL_SLIP_TYPE, "ros2msg", _cdr.WHEEL_SLIP_MSGDEF.encode())
-        msgs: list[tuple[int, int, int, bytes]] = []
-        for k, (wheel, est) in enumerate(estimates.items()):
-            ch = w.register_channel(f"{topic_prefix}/{wheel}/slip", "cdr", schema)
-            vals = {c: np.asarray(est[c]) for c in REQUIRED_ESTIMATES}
-            raws = _cdr.encode_wheel_slip(stamp_ns, wheel, vals, frame_id=frame_id)
-            msgs += [(int(s), k, ch, r) for s, r in zip(stamp_ns, raws, strict=True)]
-        msgs.sort(key=lambda m: (m[0], m[1]))
-        seq: dict[int, int] = {}
-        for s, _k, ch, r in msgs:
-            seq[ch] = seq.get(ch, -1) + 1
-            w.add_message(ch, log_time=s, data=r, publish_time=s, sequence=seq[ch])
-        w.add_metadata(
-            "traction", {"time_origin_ns": str(time_origin_ns), "wheels": ",".join(estimates)}
+    msgs = []
+    channels = []
+    for wheel, est in estimates.items():
+        vals = {c: np.asarray(est[c]) for c in REQUIRED_ESTIMATES}
+        raws = _cdr.encode_wheel_slip(stamp_ns, wheel, vals, frame_id=frame_id)
+        rows = (
+            np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(n, -1)
+            if n
+            else np.zeros((0, 1), dtype=np.uint8)
         )
-        w.finish()
+        channels.append((f"{topic_prefix}/{wheel}/slip", "cdr", {}))
+        msgs.append((stamp_ns, rows))
+    _mcap.write_mcap(
+        p_mcap,
+        schema=(_cdr.WHEEL_SLIP_TYPE, "ros2msg", _cdr.WHEEL_SLIP_MSGDEF.encode()),
+        channels=channels,
+        messages=msgs,
+        metadata=[
+            ("traction", {"time_origin_ns": str(time_origin_ns), "wheels": ",".join(estimates)})
+        ],
+    )
     paths["mcap"] = p_mcap
     return paths
 
@@ -260,9 +267,7 @@ def _check_run(run: Mapping[str, np.ndarray], robot: RobotConfig) -> tuple[np.nd
     # <wheel>.omega_meas) is not what a robot logs and is ignored; a robot signal of a
     # wheel that is not in ROBOT.toml is a mistake (a typo in a wheel name).
     unknown = [
-        k
-        for k in run
-        if k not in allowed and k.count(".") == 1 and k.split(".")[1] in _SIGNALS
+        k for k in run if k not in allowed and k.count(".") == 1 and k.split(".")[1] in _SIGNALS
     ]
     if unknown:
         raise ValueError(

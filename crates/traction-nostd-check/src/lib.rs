@@ -1,0 +1,70 @@
+//! Proof that `traction-core` needs neither `std` nor `alloc`.
+//!
+//! This crate is a `#![no_std]` **staticlib** (a final artifact) that defines its
+//! own `#[panic_handler]` and **no** `#[global_allocator]`, and calls every block
+//! through the per-wheel pipeline. Building it fails
+//!
+//! * with "duplicate lang item `panic_impl`" (E0152) if anything in the crate graph
+//!   links `std` (std brings its own panic handler), and
+//! * with "no global memory allocator found but one is required" if anything links
+//!   `alloc` (a final artifact must then name an allocator).
+//!
+//! Commands (see docs/embedding.md):
+//!
+//! ```text
+//! RUSTFLAGS="-C panic=abort" cargo build -p traction-nostd-check --release
+//! RUSTFLAGS="-C panic=abort" cargo build -p traction-nostd-check --release --features traction-core/f32
+//! ```
+//!
+//! `panic=abort` is needed because a `no_std` artifact has no unwinder
+//! (`eh_personality`); the core itself has no panicking path.
+#![no_std]
+#![deny(missing_docs)]
+
+use core::panic::PanicInfo;
+use traction_core::pipeline::{Pipeline, PipelineConfig, PipelineInput, Position};
+use traction_core::Real;
+
+/// The pipeline lives in a static: no heap, no stack growth beyond one step.
+static mut WHEEL: Option<Pipeline> = None;
+
+/// Initialise the wheel's pipeline with the defaults; 0 on success.
+#[no_mangle]
+pub extern "C" fn nostd_check_init() -> i32 {
+    match Pipeline::new(PipelineConfig::default()) {
+        Ok(p) => {
+            // SAFETY: single-threaded use (this crate exists to be linked, not run).
+            unsafe { WHEEL = Some(p) };
+            0
+        }
+        Err(_) => -1,
+    }
+}
+
+/// One step with an encoder count and an accelerometer sample; returns the voltage.
+#[no_mangle]
+#[allow(clippy::unnecessary_cast)] // f64 → f64 without the `f32` feature
+pub extern "C" fn nostd_check_step(counts: i64, accel: f64, omega_ref: f64, dt: f64) -> f64 {
+    // SAFETY: single-threaded use, see `nostd_check_init`.
+    let wheel = unsafe { &mut *core::ptr::addr_of_mut!(WHEEL) };
+    match wheel {
+        Some(p) => {
+            let out = p.step(
+                PipelineInput {
+                    position: Position::Counts(counts),
+                    accel: accel as Real,
+                    omega_ref: omega_ref as Real,
+                    ..PipelineInput::default()
+                },
+                dt as Real,
+            );
+            out.voltage as f64
+        }
+        None => 0.0,
+    }
+}
+
+#[panic_handler]
+fn panic(_: &PanicInfo) -> ! {
+    loop {}
+}
