@@ -9,7 +9,7 @@ OUT ?= out
 STAMP := $(VENV)/.traction-built
 RUST_SRC := $(shell find crates -name '*.rs' -o -name 'Cargo.toml') Cargo.toml pyproject.toml
 
-.PHONY: setup demo test test-rust test-python lint bench clean
+.PHONY: setup demo test test-rust test-python lint bench clean regen-golden
 
 setup: $(STAMP)
 
@@ -23,6 +23,8 @@ $(STAMP): $(RUST_SRC)
 
 demo: setup
 	$(PY) -m traction demo --out $(OUT)/demo
+	$(PY) -m traction table2 --runs 11 --out $(OUT)/table2
+	$(PY) -m traction compare --runs 11 --out $(OUT)/compare
 
 test: setup lint test-rust test-python
 
@@ -45,3 +47,6 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) target $(OUT)
+
+regen-golden: setup
+	$(PY) scripts/regen_change_indication.py

@@ -217,8 +217,14 @@ fn run(data: &[u8]) -> Result<()> {
             "voltage {} beyond ±{limit}",
             out.voltage
         );
-        assert!(out.torque.is_finite() && out.tracker_torque.is_finite());
-        assert!(out.traction_torque.is_finite());
+        assert!(
+            out.torque.is_finite() && out.tracker_torque.is_finite(),
+            "torque {out:?}"
+        );
+        assert!(
+            out.traction_torque.is_finite(),
+            "ν {out:?} after {x:?}, dt {dt}, config {rust_cfg:?}"
+        );
         assert!(
             out.omega.is_finite() && out.alpha.is_finite(),
             "estimate {out:?}"

@@ -42,7 +42,7 @@ def _compare(a, run, variant, dt):
 
 
 @pytest.mark.parametrize("kind", ["csv", "rosbag"])
-@pytest.mark.parametrize("scenario", ["carpet", "sand"])
+@pytest.mark.parametrize("scenario", ["carpet", "sand", "table2"])
 def test_sim_log_analysis_reproduces_in_sim_estimates(tmp_path, kind, scenario):
     sc = traction.load_scenario(scenario)
     run = traction.simulate(sc, 3)

@@ -1,8 +1,8 @@
 //! Proof that `traction-core` needs neither `std` nor `alloc`.
 //!
-//! This crate is a `#![no_std]` **staticlib** (a final artifact) that defines its
-//! own `#[panic_handler]` and **no** `#[global_allocator]`, and calls every block
-//! through the per-wheel pipeline. Building it fails
+//! This crate is `#![no_std]`, defines its own `#[panic_handler]` and **no**
+//! `#[global_allocator]`, and calls every block through the per-wheel pipeline.
+//! Built as a **staticlib** (a final artifact), it fails
 //!
 //! * with "duplicate lang item `panic_impl`" (E0152) if anything in the crate graph
 //!   links `std` (std brings its own panic handler), and
@@ -12,12 +12,15 @@
 //! Commands (see docs/embedding.md):
 //!
 //! ```text
-//! RUSTFLAGS="-C panic=abort" cargo build -p traction-nostd-check --release
-//! RUSTFLAGS="-C panic=abort" cargo build -p traction-nostd-check --release --features traction-core/f32
+//! cargo rustc -p traction-nostd-check --release --crate-type staticlib -- -C panic=abort
+//! cargo rustc -p traction-nostd-check --release --crate-type staticlib \
+//!     --features traction-core/f32 -- -C panic=abort
 //! ```
 //!
-//! `panic=abort` is needed because a `no_std` artifact has no unwinder
-//! (`eh_personality`); the core itself has no panicking path.
+//! `panic=abort` is needed because a `no_std` final artifact has no unwinder
+//! (`eh_personality`); the core itself has no panicking path. The manifest's own
+//! crate type is `rlib`, so that `cargo clippy --workspace` and `cargo test
+//! --workspace` need neither the flag nor a special profile.
 #![no_std]
 #![deny(missing_docs)]
 
