@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate crates/traction-ffi/include/traction.h with cbindgen and fail if it
-# differs from the committed file (the C ABI changed without the header).
+# differs from the file in the work tree (in CI's clean clone: the committed one),
+# i.e. when the C ABI changed without the header.
 #
 #   scripts/check_header.sh          # check (exit 1 and show the diff on drift)
 #   scripts/check_header.sh --write  # regenerate in place
@@ -31,9 +32,5 @@ fi
 if ! diff -u "$header" "$tmp"; then
   echo "check_header.sh: $header is out of date: run scripts/check_header.sh --write" >&2
   exit 1
-fi
-# Tracked and clean too (the committed file is the checked one).
-if git ls-files --error-unmatch "$header" >/dev/null 2>&1; then
-  git diff --exit-code -- "$header"
 fi
 echo "check_header.sh: $header is up to date"

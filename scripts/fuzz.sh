@@ -7,7 +7,8 @@
 # Exit status non-zero when the fuzzer finds a crash (panic, failed assertion,
 # sanitizer report); the reproducer is written to fuzz/artifacts/pipeline/ and can be
 # replayed with `cargo +nightly fuzz run pipeline fuzz/artifacts/pipeline/<file>`.
-# The corpus (fuzz/corpus/pipeline, not committed) grows across runs on one machine.
+# The corpus (fuzz/corpus/pipeline, not committed) grows across runs on one machine;
+# fuzz/regressions holds the committed reproducers of past findings.
 set -euo pipefail
 seconds=${1:-60}
 jobs=${FUZZ_JOBS:-1}
@@ -29,6 +30,7 @@ if [ "$jobs" -gt 1 ]; then
 fi
 start=$(date +%s)
 status=0
-cargo +nightly fuzz run pipeline corpus/pipeline -- "${args[@]}" || status=$?
+# fuzz/regressions: committed inputs that once failed (read as seeds, never written).
+cargo +nightly fuzz run pipeline corpus/pipeline regressions -- "${args[@]}" || status=$?
 echo "fuzz.sh: fuzzed for $(( $(date +%s) - start )) s with $jobs process(es), exit $status"
 exit "$status"

@@ -49,6 +49,9 @@ name = "right"
 [[wheels]]
 name = "left"
 
+[calibration]
+stationary_window = 0.0   # the synthetic robot moves from the first sample
+
 [motor]
 input = "voltage"
 inertia = 0.001

@@ -597,7 +597,7 @@ class Traction:
             nu, phi = 0.0, tau
         elif math.isfinite(alpha):
             g = float(np.exp(-c.decay_rate * abs(alpha)))  # eq. 40
-            w = alpha / c.slip_inertia * (1.0 - g)  # eq. 47
+            w = alpha * (1.0 - g) / c.slip_inertia  # eq. 47
             nu = -eta_abs * float(np.tanh(3.0 * w / c.traction_epsilon))  # eq. 49
             phi = tau + nu  # eq. 42
         else:

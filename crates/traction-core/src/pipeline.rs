@@ -698,7 +698,9 @@ impl Pipeline {
         &self.last
     }
 
-    /// Back to the state of [`Pipeline::new`] (the configuration is kept).
+    /// Back to the state of [`Pipeline::new`] (the configuration is kept). Costs
+    /// one validation (a Riccati solve): call it at start-up or on a mode change,
+    /// not in every step.
     pub fn reset(&mut self) {
         if let Ok(p) = Pipeline::new(self.cfg) {
             *self = p;
@@ -1228,6 +1230,35 @@ mod tests {
                 assert!(nu < -0.1, "{kind:?} {variant:?}: ν = {nu}");
             }
         }
+    }
+
+    /// Fuzz finding (fuzz/regressions/traction-w-inf-times-zero): a tiny slip
+    /// inertia and decay rate made w = (α/Ĵ_s)(1 − g) = inf·0 = NaN in the traction
+    /// controller, so ν was NaN (the voltage was already safe: the actuator maps NaN
+    /// to 0 V). Fixed by evaluating α(1 − g)/Ĵ_s.
+    #[test]
+    fn tiny_slip_inertia_and_decay_keep_nu_finite() {
+        // α/Ĵ_s overflows, a·|α| rounds g to 1 (f64 and f32 extremes).
+        let (tiny, tinier): (Real, Real) = if cfg!(feature = "f32") {
+            (1e-37, 1e-37)
+        } else {
+            (2e-307, 1e-246)
+        };
+        let mut c = PipelineConfig::default();
+        c.traction.slip_inertia = tiny;
+        c.traction.decay_rate = tinier;
+        c.traction.epsilon = tiny;
+        c.traction.eta = 1e-3;
+        let mut p = Pipeline::new(c).unwrap();
+        p.step(input(Position::Counts(0), 0.0, 5.0, 0.15), 0.01);
+        let out = p.step(input(Position::Counts(-400), 0.0, 5.0, 0.15), 0.01);
+        assert!(out.alpha < -40.0, "α = {}", out.alpha);
+        assert!(
+            out.traction_torque.is_finite(),
+            "ν = {}",
+            out.traction_torque
+        );
+        assert!(out.voltage.is_finite());
     }
 
     fn sample() -> impl Strategy<Value = Real> {

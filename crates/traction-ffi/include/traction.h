@@ -297,8 +297,8 @@ typedef struct tr_detector_config {
    */
   double release_hold;
   /**
-   * Low-pass time constant of dα/dt before the rate tests [s], [0, 10].
-   * Default: traction-core's DetectorConfig default.
+   * Low-pass time constant of dα/dt before the rate tests [s], [0, 10]; 0 = none.
+   * Default 0.05.
    */
   double rate_time_constant;
 } tr_detector_config;

@@ -264,8 +264,8 @@ pub struct tr_detector_config {
     pub release_slip: f64,
     /// Release hold [s], [0, 10]. Default 0.2.
     pub release_hold: f64,
-    /// Low-pass time constant of dα/dt before the rate tests [s], [0, 10].
-    /// Default: traction-core's DetectorConfig default.
+    /// Low-pass time constant of dα/dt before the rate tests [s], [0, 10]; 0 = none.
+    /// Default 0.05.
     pub rate_time_constant: f64,
 }
 

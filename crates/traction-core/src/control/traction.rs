@@ -294,8 +294,10 @@ impl TractionController {
         let (nu, phi, w, valid) = if !p.enabled {
             (0.0, tau, 0.0, true) // Table 2, experiment 7
         } else if input.alpha.is_finite() {
+            // Eq. 47 is evaluated as α(1 − g)/Ĵ_s: α/Ĵ_s first overflows to ±inf for
+            // a tiny Ĵ_s, and inf·(1 − g) is NaN when g rounds to 1 (found by fuzzing).
             let g = traction_mapping(p.decay_rate, input.alpha); // eq. 40
-            let w = input.alpha / p.slip_inertia * (1.0 - g); // eq. 47
+            let w = input.alpha * (1.0 - g) / p.slip_inertia; // eq. 47
             let nu = -eta_abs * tanh(3.0 * w / p.epsilon); // eq. 49
             (nu, tau + nu, clamp_sym(w, Real::MAX), true) // eq. 42
         } else {

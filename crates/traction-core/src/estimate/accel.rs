@@ -8,9 +8,33 @@
 //! v̇ and makes v drift — the thesis's observed failure. If a pitch estimate is
 //! available (3-axis IMU, the thesis's future work) pass it and g·sin θ is removed.
 //!
+//! # Initial velocity and odometry aiding ([`VelocityConfig`])
+//! v̂ starts from `initial_velocity` (default 0: the thesis's runs start at rest). A
+//! log that starts moving must say so, or α̂ starts off by v₀/r.
+//!
+//! Integrating an accelerometer drifts without bound: a residual bias b makes v̂ err
+//! by b·t. With `aiding_time_constant` τ > 0 and a reference velocity v_ref (wheel
+//! odometry r·ω̂ while the wheel is known to grip) each step ends with
+//!
+//! ```text
+//! v̂ ← v̂ + k (v_ref − v̂),   k = min(dt/τ, 1)
+//! ```
+//!
+//! a first-order complementary filter: in the Laplace domain
+//! v̂ = τs/(τs+1) · (a/s) + 1/(τs+1) · v_ref, the accelerometer gives the part of v
+//! faster than 1/τ and the reference the part slower than 1/τ. A constant bias b now
+//! gives a bounded error b·τ (the steady state of v̇ = b − v/τ) instead of b·t.
+//! The price: while aided, v̂ is pulled toward r·ω̂, so α̂ = ω̂ − v̂/r is pulled toward
+//! 0 with time constant τ — a slip that builds up over much longer than τ is aided
+//! away. Choose τ several times longer than a traction-loss episode, and stop aiding
+//! (v_ref = NaN) while slip is suspected. Off by default (τ = 0): the thesis's
+//! single-axis experiments are unchanged.
+//!
 //! # Bad input
 //! NaN/inf acceleration: v is held (not integrated), [`MISSING_ACCEL`]. NaN pitch:
 //! treated as unknown (no gravity removal). `dt <= 0`: state held, [`BAD_DT`].
+//! NaN/inf reference velocity: no aiding in this step, and no flag (NaN is how a
+//! caller says "no reference now", e.g. while the wheel may be slipping).
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, CALIBRATING, MISSING_ACCEL};
 use crate::math::{lowpass_coeff, sin};
@@ -56,6 +80,50 @@ impl AccelConfig {
     }
 }
 
+/// How v̂ starts and whether it is aided (module docs). Kept apart from
+/// [`AccelConfig`] so that existing configurations (and the C ABI's copy of
+/// [`AccelConfig`]) are unchanged; the default is the thesis's behaviour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityConfig {
+    /// v̂ at the start of the run [m/s], [−100, 100]. Default 0 (the robot starts at
+    /// rest). Held during a calibration window (which assumes the robot at rest, so
+    /// use a non-zero value with `bias_window` = 0).
+    pub initial_velocity: Real,
+    /// Time constant τ of the aiding by a reference velocity [s], [0, 1e4]; 0 = no
+    /// aiding (default). Gain per step min(dt/τ, 1); no aiding during calibration.
+    pub aiding_time_constant: Real,
+}
+
+impl Default for VelocityConfig {
+    fn default() -> Self {
+        Self {
+            initial_velocity: 0.0,
+            aiding_time_constant: 0.0,
+        }
+    }
+}
+
+impl VelocityConfig {
+    /// Validate.
+    ///
+    /// # Bad input
+    /// Errors name `accel.initial_velocity`, `accel.aiding_time_constant` (NaN, inf
+    /// or out of range).
+    pub fn new(initial_velocity: Real, aiding_time_constant: Real) -> Result<Self, ConfigError> {
+        check_range("accel.initial_velocity", initial_velocity, -100.0, 100.0)?;
+        check_range("accel.aiding_time_constant", aiding_time_constant, 0.0, 1e4)?;
+        Ok(Self {
+            initial_velocity,
+            aiding_time_constant,
+        })
+    }
+
+    /// `true` when a reference velocity is used.
+    pub fn aided(&self) -> bool {
+        self.aiding_time_constant > 0.0
+    }
+}
+
 /// One accelerometer sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AccelSample {
@@ -82,6 +150,7 @@ pub struct AccelOutput {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AccelConditioner {
     cfg: AccelConfig,
+    vel: VelocityConfig,
     elapsed: Real,
     sum: Real,
     count: u32,
@@ -93,19 +162,27 @@ pub struct AccelConditioner {
 }
 
 impl AccelConditioner {
-    /// A conditioner at the start of its calibration window, v̂ = 0.
+    /// A conditioner at the start of its calibration window, v̂ = 0, not aided.
     pub fn new(cfg: AccelConfig) -> Self {
+        Self::with_velocity(cfg, VelocityConfig::default())
+    }
+
+    /// A conditioner at the start of its calibration window, v̂ = `vel.initial_velocity`,
+    /// aided as `vel` says (see [`AccelConditioner::step_aided`]).
+    pub fn with_velocity(cfg: AccelConfig, vel: VelocityConfig) -> Self {
         Self {
             cfg,
+            vel,
             elapsed: 0.0,
             sum: 0.0,
             count: 0,
             bias: cfg.initial_bias,
             calibrated: cfg.bias_window <= 0.0,
             filtered: 0.0,
-            velocity: 0.0,
+            velocity: vel.initial_velocity,
             last: AccelOutput {
                 bias: cfg.initial_bias,
+                velocity: vel.initial_velocity,
                 ..AccelOutput::default()
             },
         }
@@ -116,14 +193,24 @@ impl AccelConditioner {
         self.calibrated
     }
 
-    /// One step.
+    /// One step without a reference velocity (`step_aided` with NaN).
     pub fn step(&mut self, s: AccelSample, dt: Real) -> AccelOutput {
+        self.step_aided(s, Real::NAN, dt)
+    }
+
+    /// One step with a reference velocity `v_ref` [m/s] (NaN = none in this step).
+    ///
+    /// The reference is used only when `aiding_time_constant` > 0 and the bias
+    /// window was over before this step; it is applied after the integration
+    /// (module docs), also when the acceleration sample is missing.
+    pub fn step_aided(&mut self, s: AccelSample, v_ref: Real, dt: Real) -> AccelOutput {
         if !dt_ok(dt) {
             let mut out = self.last;
             out.flags = BAD_DT;
             return out;
         }
         let mut flags = 0;
+        let was_calibrated = self.calibrated;
         self.elapsed += dt;
         let gravity = if s.pitch.is_finite() {
             STANDARD_GRAVITY * sin(s.pitch)
@@ -154,6 +241,14 @@ impl AccelConditioner {
             // Trapezoidal integration of the filtered acceleration.
             self.velocity += 0.5 * dt * (prev + self.filtered);
         }
+        if was_calibrated && self.vel.aided() && v_ref.is_finite() {
+            // Complementary filter (module docs): v̂ ← v̂ + k (v_ref − v̂), k = dt/τ,
+            // clamped at 1 so that a step longer than τ sets v̂ = v_ref instead of
+            // overshooting (dt/τ > 2 would make the recursion unstable).
+            let k = dt / self.vel.aiding_time_constant;
+            let k = if k < 1.0 { k } else { 1.0 };
+            self.velocity += k * (v_ref - self.velocity);
+        }
         if !(self.velocity.is_finite() && self.filtered.is_finite()) {
             self.velocity = 0.0;
             self.filtered = 0.0;
@@ -166,5 +261,145 @@ impl AccelConditioner {
             flags,
         };
         self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: Real = 0.01;
+
+    fn sample(forward: Real) -> AccelSample {
+        AccelSample {
+            forward,
+            pitch: Real::NAN,
+        }
+    }
+
+    fn no_window() -> AccelConfig {
+        AccelConfig::new(0.0, 50.0, 0.0).unwrap()
+    }
+
+    #[test]
+    fn defaults_are_the_unaided_conditioner() {
+        // The new options at their defaults change nothing, bit for bit.
+        let cfg = AccelConfig::default();
+        let mut a = AccelConditioner::new(cfg);
+        let mut b = AccelConditioner::with_velocity(cfg, VelocityConfig::default());
+        for k in 0..300 {
+            let f = 0.3 * sin((k as Real) * 0.1) + 0.02;
+            let oa = a.step(sample(f), DT);
+            let ob = b.step_aided(sample(f), 1.0, DT); // τ = 0: the reference is ignored
+            assert_eq!(oa, ob);
+        }
+    }
+
+    #[test]
+    fn initial_velocity_is_the_start_and_is_held_while_calibrating() {
+        let vel = VelocityConfig::new(0.25, 0.0).unwrap();
+        let mut c = AccelConditioner::with_velocity(AccelConfig::default(), vel);
+        for _ in 0..50 {
+            let o = c.step(sample(0.1), DT);
+            assert_eq!(o.velocity, 0.25);
+            assert!(o.flags & CALIBRATING != 0 || c.calibrated());
+        }
+        // No window: zero acceleration keeps v̂ at v₀ exactly.
+        let mut c = AccelConditioner::with_velocity(no_window(), vel);
+        for _ in 0..100 {
+            assert_eq!(c.step(sample(0.0), DT).velocity, 0.25);
+        }
+        // A unit step of acceleration adds ∫a on top of v₀.
+        let mut c0 = AccelConditioner::new(no_window());
+        let mut c1 = AccelConditioner::with_velocity(no_window(), vel);
+        for _ in 0..100 {
+            let o0 = c0.step(sample(1.0), DT);
+            let o1 = c1.step(sample(1.0), DT);
+            assert!((o1.velocity - o0.velocity - 0.25).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn aiding_bounds_the_drift_of_a_bias_to_bias_times_tau() {
+        let (bias, tau) = (0.05, 2.0);
+        let mut free = AccelConditioner::new(no_window());
+        let vel = VelocityConfig::new(0.0, tau).unwrap();
+        let mut aided = AccelConditioner::with_velocity(no_window(), vel);
+        let (mut of, mut oa) = (AccelOutput::default(), AccelOutput::default());
+        for _ in 0..6000 {
+            of = free.step(sample(bias), DT);
+            oa = aided.step_aided(sample(bias), 0.0, DT);
+        }
+        // 60 s: unaided v̂ = b t = 3 m/s; aided v̂ → b τ = 0.1 m/s (v̇ = b − v/τ).
+        assert!((of.velocity - bias * 60.0).abs() < 0.01);
+        assert!((oa.velocity - bias * tau).abs() < 0.002, "{}", oa.velocity);
+    }
+
+    #[test]
+    fn aiding_follows_the_reference_with_time_constant_tau() {
+        let tau = 0.5;
+        let vel = VelocityConfig::new(0.0, tau).unwrap();
+        let mut c = AccelConditioner::with_velocity(no_window(), vel);
+        let mut v = 0.0;
+        for _ in 0..50 {
+            v = c.step_aided(sample(0.0), 1.0, DT).velocity;
+        }
+        // After τ: v̂ = 1 − (1 − dt/τ)^(τ/dt) ≈ 1 − e⁻¹.
+        let want = 1.0 - libm::pow(1.0 - 0.02, 50.0) as Real;
+        assert!((v - want).abs() < 1e-5, "{v} vs {want}");
+    }
+
+    #[test]
+    fn nan_reference_and_calibration_mean_no_aiding() {
+        let vel = VelocityConfig::new(0.0, 1.0).unwrap();
+        let mut free = AccelConditioner::new(no_window());
+        let mut c = AccelConditioner::with_velocity(no_window(), vel);
+        for k in 0..200 {
+            let f = if k > 20 { 0.7 } else { 0.0 };
+            let r = if k % 2 == 0 { Real::NAN } else { Real::INFINITY };
+            assert_eq!(free.step(sample(f), DT), c.step_aided(sample(f), r, DT));
+        }
+        // During the bias window (the robot at rest) the reference is not used.
+        let mut c = AccelConditioner::with_velocity(AccelConfig::default(), vel);
+        let mut steps = 0;
+        while !c.calibrated() {
+            assert_eq!(c.step_aided(sample(0.0), 3.0, DT).velocity, 0.0);
+            steps += 1;
+        }
+        assert!((50..=51).contains(&steps)); // 0.5 s (51 with f32 round-off)
+        assert!(c.step_aided(sample(0.0), 3.0, DT).velocity > 0.0);
+    }
+
+    #[test]
+    fn aiding_with_missing_accel_and_a_step_longer_than_tau() {
+        let vel = VelocityConfig::new(0.0, 0.005).unwrap();
+        let mut c = AccelConditioner::with_velocity(no_window(), vel);
+        // dt/τ = 2 is clamped to 1: v̂ = v_ref, no overshoot or oscillation.
+        let o = c.step_aided(sample(Real::NAN), 0.4, DT);
+        assert_eq!(o.velocity, 0.4);
+        assert!(o.flags & MISSING_ACCEL != 0);
+        // A bad dt still holds everything.
+        let o = c.step_aided(sample(1.0), 2.0, -1.0);
+        assert_eq!((o.velocity, o.flags), (0.4, BAD_DT));
+    }
+
+    #[test]
+    fn velocity_config_is_validated_by_name() {
+        for (v, tau, field) in [
+            (Real::NAN, 0.0, "accel.initial_velocity"),
+            (101.0, 0.0, "accel.initial_velocity"),
+            (0.0, -1.0, "accel.aiding_time_constant"),
+            (0.0, Real::INFINITY, "accel.aiding_time_constant"),
+            (0.0, 2e4, "accel.aiding_time_constant"),
+        ] {
+            let e = VelocityConfig::new(v, tau).unwrap_err();
+            let name = match e {
+                ConfigError::NotFinite { field } | ConfigError::OutOfRange { field, .. } => field,
+                _ => "",
+            };
+            assert_eq!(name, field);
+        }
+        assert!(!VelocityConfig::new(-0.3, 0.0).unwrap().aided());
+        assert!(VelocityConfig::new(-0.3, 5.0).unwrap().aided());
     }
 }

@@ -1,0 +1,2 @@
+//! Benchmark programs of `make bench` (see `python/traction/bench.py`).
+#![deny(missing_docs)]
