@@ -9,7 +9,7 @@ OUT ?= out
 STAMP := $(VENV)/.traction-built
 RUST_SRC := $(shell find crates -name '*.rs' -o -name 'Cargo.toml') Cargo.toml pyproject.toml
 
-.PHONY: setup demo test test-rust test-python lint bench clean regen-golden
+.PHONY: setup demo test test-rust test-nostd check-header fuzz test-python lint bench clean regen-golden
 
 setup: $(STAMP)
 
@@ -26,7 +26,7 @@ demo: setup
 	$(PY) -m traction table2 --runs 11 --out $(OUT)/table2
 	$(PY) -m traction compare --runs 11 --out $(OUT)/compare
 
-test: setup lint test-rust test-python
+test: setup lint test-rust test-nostd check-header test-python
 
 lint:
 	cargo fmt --all --check
@@ -38,6 +38,20 @@ lint:
 test-rust:
 	cargo test --workspace
 	cargo test -p traction-core --features f32
+
+# The core builds as a no_std staticlib with no allocator and panic=abort: any use of
+# std or alloc in traction-core fails to link (crates/traction-nostd-check).
+test-nostd:
+	cargo rustc -p traction-nostd-check --release --crate-type staticlib -- -C panic=abort
+	cargo rustc -p traction-nostd-check --release --crate-type staticlib --features traction-core/f32 -- -C panic=abort
+
+# The committed C header must equal cbindgen's output (the C ABI cannot drift silently).
+check-header:
+	scripts/check_header.sh
+
+# Bounded fuzzing of the pipeline and the C ABI (cargo-fuzz, nightly); CI runs 60 s.
+fuzz:
+	scripts/fuzz.sh $${FUZZ_SECONDS:-60}
 
 test-python: setup
 	$(PY) -m pytest -q tests/python
