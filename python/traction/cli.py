@@ -6,6 +6,9 @@ demo      the thesis's estimation experiments (carpet, sand), figures, summary.j
 sim       run any scenario file
 table2    the thesis's Table 2 (traction controller gains) reproduced
 compare   slip-ratio baseline vs slip-velocity traction controller
+faults    fault scenarios (sensor/actuator failures, a lifted wheel)
+analyze   traction loss in a real robot log
+fit       Magic Formula / tether calibration fits
 analyze   a robot log (CSV or ROS 2 bag) through ROBOT.toml: estimates, events, plots, MCAP
 fit       Magic Formula to (slip, μ or force) data; tether potentiometer calibration
 """
@@ -224,6 +227,13 @@ def _add_analyze_fit(sub) -> None:
     fi.set_defaults(func=_cmd_fit)
 
 
+def _cmd_faults(a: argparse.Namespace) -> int:
+    from traction.faults import run_faults
+
+    run_faults(Path(a.out), seed=a.seed, progress=not a.quiet)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (documented in the README)."""
     p = argparse.ArgumentParser(
@@ -257,6 +267,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="out/compare", help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
+    fl = sub.add_parser("faults", help="fault scenarios: sensor/actuator failures, a lifted wheel")
+    fl.add_argument("--out", default="out/faults", help="output directory")
+    fl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    fl.add_argument("--quiet", action="store_true", help="no progress bar")
+    fl.set_defaults(func=_cmd_faults)
     _add_analyze_fit(sub)
     return p
 

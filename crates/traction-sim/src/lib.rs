@@ -9,6 +9,7 @@
 pub mod batch;
 pub mod control;
 pub mod estimator;
+pub mod faults;
 pub mod lean;
 pub mod plant;
 pub mod run;

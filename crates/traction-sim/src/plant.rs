@@ -68,6 +68,8 @@ pub struct Plant {
     pub sinkage: f64,
     /// Last tether force [N].
     pub tether_force: f64,
+    /// Scale of each wheel's normal load (1 on the ground, 0 lifted; fault injection).
+    pub normal_scale: [f64; 2],
     mass: f64,
     radius: f64,
     sigma: f64,
@@ -144,6 +146,7 @@ impl Plant {
             accel: 0.0,
             sinkage: 0.0,
             tether_force: preload,
+            normal_scale: [1.0, 1.0],
             mass: s.robot.mass,
             radius: s.robot.wheel_radius,
             sigma: s.surface.relaxation_length,
@@ -218,8 +221,9 @@ impl Plant {
             let s = self.ws[i];
             let vn = self.v.abs().max((r * s.omega).abs()).max(self.floor);
             let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
-            let limit = p.normal * grip * p.mf.d;
-            let f = (p.normal * grip * p.mf.mu(s.deflection / self.sigma) + self.damping * rate)
+            let normal = p.normal * self.normal_scale[i];
+            let limit = normal * grip * p.mf.d;
+            let f = (normal * grip * p.mf.mu(s.deflection / self.sigma) + self.damping * rate)
                 .clamp(-limit, limit);
             forces[i] = f;
             let drive = p.k * u[i] - p.b * s.omega - r * f;

@@ -3,6 +3,7 @@
 //! the same data, ground truth recorded with every sample.
 use crate::control::{ControlInput, ControlOutput};
 use crate::estimator::{Variant, WheelChain};
+use crate::faults::FaultKind;
 use crate::plant::Plant;
 use crate::scenario::{Scenario, ScenarioError};
 use rand::{Rng, SeedableRng};
@@ -103,6 +104,8 @@ fn column_names() -> Vec<String> {
             n.push(format!("ctrl.{w}.{c}"));
         }
     }
+    // Bit set of the injected faults active at the sample (1 << FaultKind as u32).
+    n.push("truth.faults".into());
     n
 }
 
@@ -244,22 +247,68 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
     let names = column_names();
     let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(n_steps); names.len()];
     let q = 2.0 * std::f64::consts::PI / sensors.cpr;
-    let mut prev_counts = [0.0; 2];
+    // Last valid encoder sample per wheel (count, step index) for the speed difference.
+    let mut last_valid: [Option<(f64, usize)>; 2] = [None; 2];
+    let mut stuck: Vec<[Option<f64>; 2]> = vec![[None; 2]; s.faults.len()];
     let mut u_applied = [0.0; 2];
     let mut row: Vec<f64> = Vec::with_capacity(names.len());
     for k in 0..n_steps {
         let t = k as f64 * tc;
-        // --- sample the sensors at t
-        let counts = [0, 1].map(|i| sensors.counts(plant.ws[i].theta));
-        let omega_meas = [0, 1].map(|i| {
-            if k == 0 {
-                0.0
-            } else {
-                (counts[i] - prev_counts[i]) * q / tc
+        // --- faults active at t (none: everything below is exactly the fault-free path)
+        let mut fault_bits = 0u32;
+        let mut accel_bias = 0.0;
+        let mut accel_nan = false;
+        let mut amp_limit = f64::INFINITY;
+        let mut lift = [1.0; 2];
+        let mut counts = [0, 1].map(|i| sensors.counts(plant.ws[i].theta));
+        for (fi, f) in s.faults.iter().enumerate() {
+            if !f.active(t) {
+                continue;
             }
+            fault_bits |= f.bit();
+            for i in 0..2 {
+                if !f.on_wheel(i) {
+                    continue;
+                }
+                match f.kind {
+                    FaultKind::EncoderStuck => {
+                        counts[i] = *stuck[fi][i].get_or_insert(counts[i]);
+                    }
+                    FaultKind::EncoderNan => counts[i] = f64::NAN,
+                    FaultKind::EncoderDropout => {
+                        if rng.random::<f64>() < f.value {
+                            counts[i] = f64::NAN;
+                        }
+                    }
+                    FaultKind::WheelLift => lift[i] = f.value,
+                    _ => {}
+                }
+            }
+            match f.kind {
+                FaultKind::AccelBiasStep => accel_bias += f.value,
+                FaultKind::AccelNan => accel_nan = true,
+                FaultKind::ActuatorLimit => amp_limit = amp_limit.min(f.value),
+                _ => {}
+            }
+        }
+        plant.normal_scale = lift;
+        // --- sample the sensors at t: speed = count difference over the time since
+        // the last valid sample (NaN when this one is missing)
+        let omega_meas = [0, 1].map(|i| {
+            if !counts[i].is_finite() {
+                return f64::NAN;
+            }
+            let w = match last_valid[i] {
+                None => 0.0,
+                Some((c, j)) => (counts[i] - c) * q / ((k - j) as f64 * tc),
+            };
+            last_valid[i] = Some((counts[i], k));
+            w
         });
-        prev_counts = counts;
-        let a_meas = sensors.accel_sample(&mut rng);
+        let mut a_meas = sensors.accel_sample(&mut rng) + accel_bias;
+        if accel_nan {
+            a_meas = f64::NAN;
+        }
         // --- estimation (input = the voltage applied over the last interval)
         let acc = accel.step(
             AccelSample {
@@ -370,16 +419,19 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                 c.flags as f64,
             ]);
         }
+        row.push(f64::from(fault_bits));
         for (c, v) in cols.iter_mut().zip(row.iter()) {
             c.push(*v);
         }
-        // --- apply (zero-order hold) and integrate the plant to the next sample
+        // --- apply (zero-order hold) and integrate the plant to the next sample;
+        // the filters are told the commanded voltage (an amplifier fault is unknown to them)
         u_applied = u_cmd;
+        let u_plant = u_cmd.map(|u| u.clamp(-amp_limit, amp_limit));
         for _ in 0..sub {
             let spec = plant.accel + 9.80665 * plant.pitch().sin();
             let ws = 0.5 * (plant.ws[0].omega.abs() + plant.ws[1].omega.abs());
             sensors.mount_step(spec, ws, h, &mut rng);
-            plant.step(u_applied, h);
+            plant.step(u_plant, h);
         }
     }
     Ok(Record {

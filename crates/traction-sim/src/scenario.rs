@@ -780,6 +780,8 @@ pub struct Scenario {
     pub controller: Controller,
     /// Estimators and detector.
     pub estimator: EstimatorSpec,
+    /// Injected faults (`[[faults]]`, see `crate::faults`); none by default.
+    pub faults: Vec<crate::faults::Fault>,
 }
 
 impl Default for Scenario {
@@ -798,6 +800,7 @@ impl Default for Scenario {
             reference: Reference::default(),
             controller: Controller::default(),
             estimator: EstimatorSpec::default(),
+            faults: Vec::new(),
         }
     }
 }
@@ -962,6 +965,9 @@ impl Scenario {
         check("reference.target", rf.target, -1e3, 1e3)?;
         self.controller.validate()?;
         self.estimator.validate(1.0 / t.control_rate)?;
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate(i)?;
+        }
         self.check_stability()
     }
 

@@ -1,0 +1,108 @@
+"""Fault scenarios: each one's expected behaviour (stated in its scenario file) holds,
+and none ends with a NaN or a command beyond the voltage limit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import traction
+from traction.faults import FAULT_DIR, MISSING_ACCEL, MISSING_MEASUREMENT, summarize
+
+R = 0.05
+
+
+def _run(name: str, seed: int = 0):
+    sc = traction.load_scenario(FAULT_DIR / f"{name}.toml")
+    run = traction.simulate(sc, seed)
+    return run, summarize(run, sc.resolved["motor"]["voltage_limit"])
+
+
+@pytest.mark.parametrize("path", sorted(FAULT_DIR.glob("*.toml")), ids=lambda p: p.stem)
+def test_no_nan_and_no_command_beyond_the_limit(path):
+    sc = traction.load_scenario(path)
+    for seed in (0, 1):
+        s = summarize(traction.simulate(sc, seed), sc.resolved["motor"]["voltage_limit"])
+        assert s["all_finite"] and s["within_limit"], path.stem
+
+
+def test_encoder_dropout_is_missing_and_predicted_through():
+    run, s = _run("encoder_dropout")
+    t = run["time"]
+    flags = run["est.augmented.right.flags"].astype(np.int64)
+    lost = ~np.isfinite(run["right.omega_meas"])
+    assert lost.sum() > 50 and np.all(t[lost] >= 1.5)
+    np.testing.assert_array_equal(flags & MISSING_MEASUREMENT > 0, lost)
+    late = t > 2.0
+    err = run["est.augmented.right.omega"][late] - run["truth.right.omega"][late]
+    assert np.sqrt(np.mean(err**2)) < 0.15
+    assert s["wheels"]["right"]["first_loss_s"] is None  # the robot kept its grip
+
+
+def test_stuck_encoder_saturates_but_stays_bounded():
+    run, s = _run("encoder_stuck")
+    t = run["time"]
+    after = t > 2.5
+    assert np.all(run["est.augmented.right.omega"][after] < 0.2)  # ω̂ follows the stuck reading
+    assert np.all(run["est.augmented.right.alpha"][t > 3.0] < -1.0)
+    assert s["wheels"]["right"]["max_abs_voltage"] == pytest.approx(12.0)
+    assert s["wheels"]["right"]["first_loss_s"] is None
+    assert s["wheels"]["left"]["max_abs_voltage"] < 12.0  # the other wheel is unaffected
+
+
+def test_accel_bias_step_drifts_alpha_at_the_predicted_rate():
+    run, s = _run("accel_bias_step")
+    t = run["time"]
+    err = run["est.augmented.right.alpha"] - run["truth.right.alpha"]
+    w = (t > 3.0) & (t < 5.0)
+    slope = np.polyfit(t[w], err[w], 1)[0]
+    assert slope == pytest.approx(0.3 / R, rel=0.2)  # 6 rad/s per second
+    # A false traction loss, reported within 0.4 s of the step.
+    assert 2.5 < s["wheels"]["right"]["first_loss_s"] < 2.9
+
+
+def test_sensor_nan_flags_exactly_and_recovers():
+    run, s = _run("sensor_nan")
+    t = run["time"]
+    fa = run["est.augmented.left.flags"].astype(np.int64) & MISSING_ACCEL > 0
+    np.testing.assert_array_equal(fa, (t >= 2.0 - 1e-9) & (t < 2.3 - 1e-9))
+    fm = run["est.augmented.right.flags"].astype(np.int64) & MISSING_MEASUREMENT > 0
+    np.testing.assert_array_equal(fm, (t >= 3.0 - 1e-9) & (t < 3.2 - 1e-9))
+    v_hat = run["est.augmented.right.ground_speed"]
+    gap = (t >= 2.0) & (t < 2.3)
+    assert np.ptp(v_hat[gap][1:]) == 0.0  # v̂ held while the accelerometer is out
+    after = (t > 3.3) & (t < 4.0)
+    err = run["est.augmented.right.omega"][after] - run["truth.right.omega"][after]
+    assert np.max(np.abs(err)) < 0.5
+
+
+def test_lifted_wheel_is_flagged_and_only_that_wheel():
+    run, s = _run("wheel_lift")
+    t = run["time"]
+    left = run["est.augmented.left.state"]
+    assert 2.5 <= s["wheels"]["left"]["first_loss_s"] < 3.5
+    assert s["wheels"]["right"]["first_loss_s"] is None
+    assert np.all(left[t > 5.0] == 0)  # back to grip after the wheel is put down
+
+
+def test_actuator_saturation_bounded_and_no_false_loss():
+    run, s = _run("actuator_saturation")
+    for w in ("right", "left"):
+        m = s["wheels"][w]
+        assert m["max_abs_voltage"] <= 12.0 and m["saturated_fraction"] > 0.3
+        assert m["first_loss_s"] is None
+    # The robot falls behind the reference it cannot reach.
+    assert run["truth.right.omega"][-1] < 0.8 * run["ref.omega"][-1]
+
+
+@pytest.mark.parametrize(
+    "body,field",
+    [
+        ("[[faults]]\nkind = 'wheel_lift'\nstart = 1.0\nvalue = 2.0\n", "faults[0].value"),
+        ("[[faults]]\nkind = 'encoder_nan'\nstart = 2.0\nend = 1.0\n", "faults[0].end"),
+        ("[[faults]]\nkind = 'gremlins'\nstart = 1.0\n", "gremlins"),
+    ],
+)
+def test_bad_fault_entries_name_the_field(body, field):
+    with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        traction.load_scenario(body)
