@@ -63,7 +63,7 @@ impl Fault {
     /// Whether the fault is active at time `t`.
     #[inline]
     pub fn active(&self, t: f64) -> bool {
-        t >= self.start && self.end.is_none_or(|e| t < e)
+        t >= self.start && self.end.map_or(true, |e| t < e)
     }
 
     /// Whether it acts on wheel `i` (0 right, 1 left).

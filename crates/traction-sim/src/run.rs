@@ -275,10 +275,8 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                         counts[i] = *stuck[fi][i].get_or_insert(counts[i]);
                     }
                     FaultKind::EncoderNan => counts[i] = f64::NAN,
-                    FaultKind::EncoderDropout => {
-                        if rng.random::<f64>() < f.value {
-                            counts[i] = f64::NAN;
-                        }
+                    FaultKind::EncoderDropout if rng.random::<f64>() < f.value => {
+                        counts[i] = f64::NAN;
                     }
                     FaultKind::WheelLift => lift[i] = f.value,
                     _ => {}
