@@ -47,3 +47,31 @@ def estimate_offline(
     pitch: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, npt.NDArray[np.float64]]:
     """Run one wheel's estimation chain over a log on one timeline."""
+
+class Estimator:
+    """One wheel's estimation chain keeping its state between calls (logs in chunks).
+
+    ``Estimator(config_json, dt)`` then ``run`` on consecutive pieces of a log equals
+    one :func:`estimate_offline` call over the whole log when ``dt`` is that log's
+    nominal step (:meth:`nominal_dt`); without ``dt`` the first chunk's is used.
+    """
+
+    def __init__(self, config_json: str, dt: float | None = None) -> None: ...
+    @staticmethod
+    def nominal_dt(t: npt.NDArray[np.float64]) -> float:
+        """Median step [s] of an increasing time axis (what estimate_offline uses)."""
+    @property
+    def dt(self) -> float | None:
+        """The nominal step [s] in use (None before the first run without dt)."""
+    @property
+    def last_time(self) -> float | None:
+        """Time [s] of the last step run (None before the first)."""
+    def run(
+        self,
+        t: npt.NDArray[np.float64],
+        omega: npt.NDArray[np.float64],
+        input: npt.NDArray[np.float64],
+        accel: npt.NDArray[np.float64],
+        pitch: npt.NDArray[np.float64] | None = None,
+    ) -> dict[str, npt.NDArray[np.float64]]:
+        """Run the next samples; the columns of estimate_offline for them."""

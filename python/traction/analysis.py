@@ -6,23 +6,50 @@ The chain behind ``traction analyze LOG --robot ROBOT.toml``:
    streams, with a :class:`~traction.logs.ReadReport` that accounts for every sample;
 2. :func:`traction.logs.build_timeline` fuses them onto one timeline (the fastest
    stream's stamps, or a uniform ``rate``), NaN where a stream has no sample;
-3. per wheel, :func:`traction.estimate` runs the native chain (speed filter → α̂,
-   α̇̂ → detector) with ROBOT.toml's estimator configuration;
+3. per wheel, the native chain (speed filter → α̂, α̇̂ → detector;
+   :class:`traction._native.Estimator`, the streaming form of :func:`traction.estimate`)
+   runs with ROBOT.toml's estimator configuration over the timeline in chunks of
+   ``chunk_steps`` steps, its state carried from chunk to chunk (the results are those
+   of one call over the whole log, bit for bit);
 4. :func:`find_events` turns each wheel's detector state into events: an event is a
    maximal run of consecutive non-grip steps (state ≠ 0), from its first to its last
    non-grip step (the convention of :func:`traction.metrics.intervals`), with the
-   signed α̂ of largest magnitude in it and whether pure slip (state 2) occurred;
+   signed α̂ of largest magnitude in it and whether pure slip (state 2) occurred
+   (found chunk by chunk, an event may span chunks);
 5. :func:`write_outputs` writes ``estimates_<wheel>.csv|.parquet``, ``events.json``,
-   ``traction.mcap`` (:func:`traction.logs.write_results`), ``report.json`` (the read
-   report, timeline and configuration) and one PNG per wheel (:func:`plot_wheel`).
+   ``traction.mcap`` (:class:`traction.logs.ResultsWriter`, chunk by chunk),
+   ``report.json`` (the read report, timeline and configuration) and one PNG per wheel
+   (:func:`plot_wheel`, from min/max-decimated series kept while streaming).
 
 Detector states: 0 grip, 1 losing traction, 2 pure slip, 3 recovering.
 
-Memory: the log's samples are held as float64 arrays (a few tens of bytes per
-message), not as messages; bag reading decodes in bounded chunks
-(:mod:`traction.logs.readers`). The estimator runs over the whole timeline at once, so
-the timeline and the estimates (~12 float64 columns per wheel and step) must fit in
-memory: bounded by the log's length, not by its size on disk.
+Initial velocity: ``[estimator.accel] initial_velocity`` in ROBOT.toml is v̂ at the
+start [m/s] (default 0: the log starts at rest), a number, or ``"wheels"``: per wheel,
+the first measured wheel speed on the timeline × ``robot.wheel_radius`` (the rim speed,
+assuming the wheel grips at the start: right for a log that starts moving at a steady
+speed, as BorealTC's do). Use it with ``calibration.stationary_window = 0`` (no window:
+the robot is not at rest). ``aiding_time_constant`` τ [s] (default 0, off) pulls v̂
+toward r·ω̂ while the detector says grip (crates/traction-core/src/estimate/accel.rs:
+the drift of the integrated accelerometer is bounded, a bias b giving an error b·τ, at
+the price of pulling α̂ toward 0 with time constant τ during grip; choose τ several times
+longer than a traction-loss episode).
+
+Memory (``traction analyze`` streams the estimation and the writing):
+
+* whole-log, in memory: the decoded streams (float64 arrays, 8 bytes per value, never
+  the raw messages; :mod:`traction.logs.readers`: CSV files are parsed whole, bags
+  decoded in bounded batches), and the timeline built from them (``t``,
+  ``accel_forward``, per wheel ``omega_meas`` and ``u``: (2 + 2·wheels) float64 per
+  step, ``t`` shared with the fastest stream); plus what is small: the events, per-wheel
+  statistics, and the plot series (at most ~20 000 points each after min/max
+  decimation);
+* per chunk only: the estimates (11 float64 columns per wheel and step) and their
+  CSV/Parquet/MCAP encoding, ~0.5 kB per step and wheel, so ~30 MB per wheel at the
+  default ``chunk_steps`` = 65 536.
+
+``Analysis.wheels[w].estimates`` materialises one wheel's estimates over the whole log
+(recomputed on first access and kept): convenient for tests and notebooks, not what the
+command does.
 """
 
 from __future__ import annotations
@@ -40,15 +67,16 @@ import numpy as np
 from traction.logs import (
     Event,
     LogData,
+    ResultsWriter,
     RobotConfig,
     RobotConfigError,
     Timeline,
     build_timeline,
     read_log,
-    write_results,
 )
 
 __all__ = [
+    "CHUNK_STEPS",
     "STATE_NAMES",
     "Analysis",
     "WheelAnalysis",
@@ -59,6 +87,10 @@ __all__ = [
     "write_outputs",
 ]
 
+#: Timeline steps per chunk of the streamed estimation and writing.
+CHUNK_STEPS = 1 << 16
+#: ``[estimator.accel] initial_velocity`` value that takes v̂(0) from the wheels.
+FROM_WHEELS = "wheels"
 #: Detector state codes.
 STATE_NAMES = {0: "grip", 1: "losing traction", 2: "pure slip", 3: "recovering"}
 #: Native flag bits (crates/traction-core/src/flags.rs).
@@ -90,37 +122,88 @@ COLUMNS = {
 }
 
 
-@dataclass
 class WheelAnalysis:
     """One wheel's results.
 
     Attributes
     ----------
     name : str
+    events : list of Event
+    input_unit : str
+    initial_velocity : float
+        v̂ at the start [m/s] used for this wheel (``[estimator.accel]
+        initial_velocity``, resolved when ``"wheels"``).
+    initial_velocity_from : str
+        Where it came from: ``"config"`` or ``"wheels (first speed sample at t = ... s)"``.
+    max_abs_alpha : float
+        max |α̂| over the log [rad/s] (NaN if α̂ is never finite).
+    flag_steps : dict of str to int
+        Steps with each native flag set (only flags that occur).
+    steps : int
+        Timeline steps.
+    plot : dict
+        Min/max-decimated series for :func:`plot_wheel` (``"speed"``: (t, ω̂, v̂/r),
+        ``"slip"``: (t, α̂, α̇̂), ``"state"``: (t, state)) and ``"pure_slip"``: the
+        intervals (start, end) [s] of state 2.
     estimates : dict of str to ndarray, shape (n,)
         :data:`COLUMNS`: ``omega_meas`` (NaN = no measurement at this step),
         ``omega_hat`` ω̂, ``v_over_r`` v̂/r, ``alpha`` α̂ [rad/s], ``alpha_dot`` α̇̂
         [rad/s²], ``state``, ``flags``, ``input`` (the motor input on the timeline,
         NaN = unknown), ``disturbance``, ``accel`` (conditioned forward
-        acceleration [m/s²]), ``velocity`` v̂ [m/s].
-    events : list of Event
-    input_unit : str
+        acceleration [m/s²]), ``velocity`` v̂ [m/s]. Whole-log arrays, computed on
+        first access (the analysis itself streams; module docstring).
     """
 
-    name: str
-    estimates: dict[str, np.ndarray]
-    events: list[Event]
-    input_unit: str = ""
+    def __init__(
+        self,
+        name: str,
+        events: list[Event],
+        input_unit: str = "",
+        *,
+        initial_velocity: float = 0.0,
+        initial_velocity_from: str = "config",
+        max_abs_alpha: float = math.nan,
+        flag_steps: dict[str, int] | None = None,
+        steps: int = 0,
+        plot: dict[str, Any] | None = None,
+        estimates: dict[str, np.ndarray] | None = None,
+        source: Any = None,
+    ):
+        self.name = name
+        self.events = events
+        self.input_unit = input_unit
+        self.initial_velocity = initial_velocity
+        self.initial_velocity_from = initial_velocity_from
+        self.max_abs_alpha = max_abs_alpha
+        self.flag_steps = dict(flag_steps or {})
+        self.steps = steps
+        self.plot = plot or {}
+        self._estimates = estimates
+        self._source = source
+
+    @property
+    def estimates(self) -> dict[str, np.ndarray]:
+        """The whole-log estimates (class docstring), computed on first access."""
+        if self._estimates is None:
+            if self._source is None:
+                raise ValueError(f"wheel {self.name!r}: no estimates and nothing to compute them")
+            self._estimates = self._source()
+        return self._estimates
+
+    @property
+    def has_estimates(self) -> bool:
+        """Whether the whole-log estimates are in memory."""
+        return self._estimates is not None
 
     def flag_counts(self) -> dict[str, int]:
         """Steps with each native flag set (only flags that occur)."""
-        f = self.estimates["flags"].astype(np.int64)
-        out = {}
-        for name, bit in FLAG_NAMES:
-            c = int(np.count_nonzero(f & bit))
-            if c:
-                out[name] = c
-        return out
+        return dict(self.flag_steps)
+
+    def __repr__(self) -> str:
+        return (
+            f"WheelAnalysis({self.name!r}, {len(self.events)} event(s), "
+            f"max |alpha| {self.max_abs_alpha:.3g} rad/s, {self.steps} steps)"
+        )
 
 
 @dataclass
@@ -138,6 +221,8 @@ class Analysis:
     wheels : dict of str to WheelAnalysis
     outputs : dict of str to Path
         Files written (empty until :func:`write_outputs`).
+    chunk_steps : int
+        Timeline steps per chunk of the estimation and the writing.
     """
 
     sources: list[str]
@@ -147,6 +232,40 @@ class Analysis:
     config: dict[str, Any]
     wheels: dict[str, WheelAnalysis]
     outputs: dict[str, Path] = field(default_factory=dict)
+    chunk_steps: int = CHUNK_STEPS
+    wheel_configs: dict[str, str] = field(default_factory=dict, repr=False)
+
+    def iter_chunks(self, wheels: Sequence[str] | None = None):
+        """Yield ``(t, {wheel: estimates})`` for consecutive chunks of the timeline.
+
+        The estimates are those of :attr:`WheelAnalysis.estimates` (column dict of
+        :data:`COLUMNS`) for the chunk's steps, from a native streaming estimator per
+        wheel (a fresh one per call of this method), or sliced from the whole-log
+        estimates when they are already in memory. An empty timeline yields one
+        empty chunk.
+        """
+        names = list(self.wheels) if wheels is None else list(wheels)
+        tl = self.timeline
+        n = len(tl.t)
+        runners = {
+            w: (
+                None
+                if self.wheels[w].has_estimates
+                else _chunk_runner(self.wheel_configs[w], tl, w, self.robot.source)
+            )
+            for w in names
+        }
+        step = max(int(self.chunk_steps), 1)
+        for i0 in range(0, max(n, 1), step):
+            i1 = min(i0 + step, n)
+            out = {}
+            for w in names:
+                r = runners[w]
+                if r is None:
+                    out[w] = {c: v[i0:i1] for c, v in self.wheels[w].estimates.items()}
+                else:
+                    out[w] = r(i0, i1)
+            yield tl.t[i0:i1], out
 
     @property
     def t(self) -> np.ndarray:
@@ -187,10 +306,13 @@ class Analysis:
                 w.name: {
                     "events": [asdict(e) for e in w.events],
                     "flag_counts": w.flag_counts(),
-                    "max_abs_alpha": _nanmax_abs(w.estimates["alpha"]),
+                    "max_abs_alpha": w.max_abs_alpha,
+                    "initial_velocity": w.initial_velocity,
+                    "initial_velocity_from": w.initial_velocity_from,
                 }
                 for w in self.wheels.values()
             },
+            "chunk_steps": self.chunk_steps,
         }
 
     def summary(self) -> str:
@@ -224,6 +346,17 @@ class Analysis:
         if len(tl.t):
             lines.append(f"  time span {tl.t[0]:.3f} .. {tl.t[-1]:.3f} s")
         lines.append("")
+        acc = self.config.get("accel", {})
+        tau = acc.get("aiding_time_constant", 0.0)
+        if acc.get("initial_velocity", 0.0) != 0.0 or tau:
+            v0 = ", ".join(
+                f"{w.name} {w.initial_velocity:.3f} m/s ({w.initial_velocity_from})"
+                for w in self.wheels.values()
+            )
+            lines.append(f"initial velocity: {v0}")
+            if tau:
+                lines.append(f"odometry aiding of v: time constant {tau:g} s (while in grip)")
+            lines.append("")
         for w in self.wheels.values():
             lines.append(f"wheel {w.name!r}: {len(w.events)} traction-loss event(s)")
             if w.events:
@@ -236,10 +369,9 @@ class Analysis:
                         f"  {k:>3} {e.start:>9.3f} {e.end:>9.3f} {e.end - e.start:>9.3f} "
                         f"{e.peak_alpha:>15.3f}  {'yes' if e.pure_slip else 'no'}"
                     )
-            a = w.estimates["alpha"]
-            lines.append(f"  max |α̂| {_nanmax_abs(a):.3f} rad/s")
+            lines.append(f"  max |α̂| {w.max_abs_alpha:.3f} rad/s")
             fc = w.flag_counts()
-            n = max(len(a), 1)
+            n = max(w.steps, 1)
             if fc:
                 lines.append(
                     "  flags (steps): "
@@ -264,6 +396,69 @@ def _nanmax_abs(x: np.ndarray) -> float:
     return float(np.max(np.abs(x[ok]))) if ok.any() else math.nan
 
 
+class _Runs:
+    """Maximal runs of a boolean mask fed chunk by chunk (a run may span chunks), each
+    with the signed value of largest magnitude in it and whether a second mask is set
+    somewhere in it."""
+
+    def __init__(self) -> None:
+        self.done: list[tuple[float, float, float, bool]] = []
+        self._open: list[Any] | None = None  # [start, end, peak, flag]
+
+    def feed(self, t: np.ndarray, mask: np.ndarray, value: np.ndarray, flag: np.ndarray) -> None:
+        n = len(mask)
+        if n == 0:
+            return
+        if self._open is not None and not mask[0]:
+            self._close()
+        if not mask.any():
+            return
+        d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1) - 1
+        for i, j in zip(starts, ends, strict=True):
+            seg = value[i : j + 1]
+            ok = np.isfinite(seg)
+            # the first of the largest |value| (np.argmax), NaN if none is finite
+            peak = float(seg[ok][np.argmax(np.abs(seg[ok]))]) if ok.any() else math.nan
+            fl = bool(np.any(flag[i : j + 1]))
+            if i == 0 and self._open is not None:  # continues the run of the last chunk
+                o = self._open
+                if math.isnan(o[2]) or (not math.isnan(peak) and abs(peak) > abs(o[2])):
+                    o[2] = peak
+                o[1] = float(t[j])
+                o[3] = o[3] or fl
+            else:
+                self._open = [float(t[i]), float(t[j]), peak, fl]
+            if j < n - 1:
+                self._close()
+
+    def _close(self) -> None:
+        if self._open is not None:
+            self.done.append(tuple(self._open))  # type: ignore[arg-type]
+            self._open = None
+
+    def finish(self) -> list[tuple[float, float, float, bool]]:
+        self._close()
+        return self.done
+
+
+class _EventFinder:
+    """:func:`find_events` chunk by chunk."""
+
+    def __init__(self) -> None:
+        self._runs = _Runs()
+
+    def feed(self, t: np.ndarray, state: np.ndarray, alpha: np.ndarray) -> None:
+        s = np.asarray(state)
+        self._runs.feed(np.asarray(t, dtype=float), s != 0, np.asarray(alpha, dtype=float), s == 2)
+
+    def finish(self) -> list[Event]:
+        return [
+            Event(start=a, end=b, peak_alpha=p, pure_slip=f) for a, b, p, f in self._runs.finish()
+        ]
+
+
 def find_events(t: np.ndarray, state: np.ndarray, alpha: np.ndarray) -> list[Event]:
     """Traction-loss events of one wheel from its detector state.
 
@@ -282,31 +477,73 @@ def find_events(t: np.ndarray, state: np.ndarray, alpha: np.ndarray) -> list[Eve
         One per maximal run of consecutive steps with state ≠ 0: ``start``/``end`` the
         times of its first and last such step, ``peak_alpha`` the α̂ of largest
         magnitude in it (signed; NaN if α̂ is never finite there), ``pure_slip`` whether
-        state 2 occurred in it.
+        state 2 occurred in it. (:func:`analyze` finds the same chunk by chunk.)
     """
-    t = np.asarray(t, dtype=float)
-    s = np.asarray(state)
-    a = np.asarray(alpha, dtype=float)
-    m = s != 0
-    if not m.any():
-        return []
-    d = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1) - 1
-    out = []
-    for i, j in zip(starts, ends, strict=True):
-        seg = a[i : j + 1]
-        ok = np.isfinite(seg)
-        peak = float(seg[ok][np.argmax(np.abs(seg[ok]))]) if ok.any() else math.nan
-        out.append(
-            Event(
-                start=float(t[i]),
-                end=float(t[j]),
-                peak_alpha=peak,
-                pure_slip=bool(np.any(s[i : j + 1] == 2)),
+    f = _EventFinder()
+    f.feed(t, state, alpha)
+    return f.finish()
+
+
+class _Decimator:
+    """:func:`_decimate` of a series fed chunk by chunk: the same points, with memory
+    bounded by the output (~:data:`_MAX_POINTS`) plus one chunk."""
+
+    def __init__(self, n: int, ncols: int):
+        self.keep_all = n <= _MAX_POINTS
+        self.bucket = 1 if self.keep_all else int(math.ceil(n / (_MAX_POINTS / 2)))
+        self.m = (n // self.bucket) * self.bucket
+        self.pos = 0  # global index of the first buffered sample
+        self.buf: list[np.ndarray] = [np.zeros(0) for _ in range(ncols + 1)]
+        self.out: list[list[np.ndarray]] = [[] for _ in range(ncols + 1)]
+
+    def feed(self, t: np.ndarray, *ys: np.ndarray) -> None:
+        cols = (t, *ys)
+        if self.keep_all or self.pos >= self.m:
+            for o, c in zip(self.out, cols, strict=True):
+                o.append(np.asarray(c, dtype=float).copy())
+            return
+        self.buf = [
+            np.concatenate([b, np.asarray(c, dtype=float)])
+            for b, c in zip(self.buf, cols, strict=True)
+        ]
+        nb = min(len(self.buf[0]) // self.bucket, (self.m - self.pos) // self.bucket)
+        if nb:
+            k = nb * self.bucket
+            sel: set[int] = set()
+            base = np.arange(0, k, self.bucket)
+            for y in self.buf[1:]:
+                blocks = y[:k].reshape(-1, self.bucket)
+                ok = ~np.all(np.isnan(blocks), axis=1)
+                lo = np.where(np.isnan(blocks), np.inf, blocks)
+                hi = np.where(np.isnan(blocks), -np.inf, blocks)
+                sel.update((base[ok] + np.argmin(lo[ok], axis=1)).tolist())
+                sel.update((base[ok] + np.argmax(hi[ok], axis=1)).tolist())
+            idx = np.array(sorted(sel), dtype=np.int64)
+            for o, b in zip(self.out, self.buf, strict=True):
+                o.append(b[idx])
+            self.buf = [b[k:] for b in self.buf]
+            self.pos += k
+        if self.pos >= self.m:  # the rest is the tail: every sample is kept
+            for o, b in zip(self.out, self.buf, strict=True):
+                o.append(b)
+            self.buf = [b[:0] for b in self.buf]
+
+    def result(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.concatenate(o) if o else np.zeros(0) for o in self.out)
+
+
+def _probe_config(cfg: dict[str, Any], source: str) -> dict[str, Any]:
+    """``cfg`` with ``initial_velocity = "wheels"`` replaced by 0 (to validate the rest)."""
+    acc = cfg.get("accel", {})
+    v0 = acc.get("initial_velocity")
+    if isinstance(v0, str):
+        if v0 != FROM_WHEELS:
+            raise RobotConfigError(
+                f"{source}: estimator.accel.initial_velocity = {v0!r}: a number [m/s] or "
+                f"{FROM_WHEELS!r} (the first wheel-speed sample x wheel_radius)"
             )
-        )
-    return out
+        return {**cfg, "accel": {**acc, "initial_velocity": 0.0}}
+    return cfg
 
 
 def check_estimator_config(robot: RobotConfig) -> dict[str, Any]:
@@ -315,7 +552,8 @@ def check_estimator_config(robot: RobotConfig) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``robot.estimator_config()``.
+        ``robot.estimator_config()`` (``accel.initial_velocity`` may be ``"wheels"``,
+        resolved per wheel by :func:`analyze`).
 
     Raises
     ------
@@ -330,7 +568,7 @@ def check_estimator_config(robot: RobotConfig) -> dict[str, Any]:
     t = np.array([0.0, 0.01, 0.02])
     z = np.zeros(3)
     try:
-        estimate(json.dumps(cfg), t, z, z, z)
+        estimate(json.dumps(_probe_config(cfg, robot.source)), t, z, z, z)
     except ScenarioError as err:
         msg = str(err)
         hint = ""
@@ -345,13 +583,86 @@ def check_estimator_config(robot: RobotConfig) -> dict[str, Any]:
     return cfg
 
 
+def _wheel_config(
+    cfg: dict[str, Any], tl: Timeline, wheel: str, radius: float
+) -> tuple[str, float, str]:
+    """(estimator JSON, v̂(0) [m/s], where v̂(0) came from) for one wheel."""
+    acc = dict(cfg.get("accel", {}))
+    v0 = acc.get("initial_velocity", 0.0)
+    origin = "config"
+    if v0 == FROM_WHEELS:
+        om = tl.wheels[wheel].omega_meas
+        ok = np.flatnonzero(np.isfinite(om))
+        if len(ok):
+            v0 = float(om[ok[0]]) * radius
+            origin = f"wheels: first speed sample, t = {tl.t[ok[0]]:.3f} s"
+        else:
+            v0, origin = 0.0, "wheels: no speed sample, 0"
+        acc["initial_velocity"] = v0
+    out = {**cfg, "accel": acc} if acc else dict(cfg)
+    return json.dumps(out, sort_keys=True), float(v0), origin
+
+
+def _chunk_runner(cfg_json: str, tl: Timeline, wheel: str, source: str):
+    """A function (i0, i1) -> the estimates of steps i0..i1 of one wheel; call it on
+    consecutive ranges (the native estimator's state carries over)."""
+    from traction import _native
+
+    tw = tl.wheels[wheel]
+    try:
+        est = _native.Estimator(cfg_json, _native.Estimator.nominal_dt(tl.t))
+    except ValueError as err:
+        raise RobotConfigError(f"{source}: estimator: {err}") from None
+
+    def run(i0: int, i1: int) -> dict[str, np.ndarray]:
+        sl = slice(i0, i1)
+        om, u = tw.omega_meas[sl], tw.u[sl]
+        try:
+            e = est.run(tl.t[sl], om, u, tl.accel_forward[sl])
+        except ValueError as err:
+            raise RobotConfigError(f"{source}: estimator: {err}") from None
+        return {
+            "omega_meas": om,
+            "omega_hat": e["omega_hat"],
+            "v_over_r": e["ground_speed"],
+            "alpha": e["alpha"],
+            "alpha_dot": e["alpha_dot"],
+            "state": e["state"].astype(np.uint8),
+            "flags": e["flags"].astype(np.uint32),
+            "input": u,
+            "disturbance": e["disturbance"],
+            "accel": e["accel"],
+            "velocity": e["velocity"],
+        }
+
+    return run
+
+
+def _whole(cfg_json: str, tl: Timeline, wheel: str, source: str, chunk: int):
+    """A function computing one wheel's whole-log estimates (chunk by chunk, joined)."""
+
+    def compute() -> dict[str, np.ndarray]:
+        run = _chunk_runner(cfg_json, tl, wheel, source)
+        n = len(tl.t)
+        parts = [run(i0, min(i0 + chunk, n)) for i0 in range(0, max(n, 1), chunk)]
+        return {c: np.concatenate([p[c] for p in parts]) for c in parts[0]}
+
+    return compute
+
+
 def analyze(
     log: str | os.PathLike | Sequence[str | os.PathLike] | LogData,
     robot: RobotConfig,
     *,
     rate: float | None = None,
+    chunk_steps: int = CHUNK_STEPS,
 ) -> Analysis:
-    """Run the whole analysis of a log in memory (nothing written).
+    """Run the analysis of a log (nothing written): events and statistics per wheel.
+
+    The estimator runs over the timeline in chunks of ``chunk_steps`` steps (module
+    docstring: what stays in memory); the per-step estimates are not kept
+    (:attr:`WheelAnalysis.estimates` recomputes them on access,
+    :func:`write_outputs` streams them to the files).
 
     Parameters
     ----------
@@ -360,6 +671,8 @@ def analyze(
     robot : RobotConfig
     rate : float, optional
         Uniform timeline rate [Hz]; default the fastest stream's stamps.
+    chunk_steps : int
+        Timeline steps per chunk (> 0). The results do not depend on it.
 
     Returns
     -------
@@ -370,54 +683,84 @@ def analyze(
     RobotConfigError, LogError
         Bad configuration, unreadable/empty/corrupt log, missing column or topic.
     """
-    from traction._api import ScenarioError, estimate
-
+    if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
+        raise ValueError(f"chunk_steps = {chunk_steps!r} must be a positive integer")
     cfg = check_estimator_config(robot)
     if isinstance(log, LogData):
         data = log
     else:
         data = read_log(log, robot)
     tl = build_timeline(data, robot, rate=rate)
-    cfg_json = json.dumps(cfg, sort_keys=True)
-    wheels: dict[str, WheelAnalysis] = {}
+    n = len(tl.t)
+    a = Analysis(list(data.sources), robot, data, tl, cfg, {}, chunk_steps=chunk_steps)
+    v0s: dict[str, tuple[float, str]] = {}
+    for name in tl.wheels:
+        cfg_json, v0, origin = _wheel_config(cfg, tl, name, robot.wheel_radius)
+        a.wheel_configs[name] = cfg_json
+        v0s[name] = (v0, origin)
+        a.wheels[name] = WheelAnalysis(name, [])  # no estimates: iter_chunks computes
+    finders = {w: _EventFinder() for w in tl.wheels}
+    pure = {w: _Runs() for w in tl.wheels}
+    peak = dict.fromkeys(tl.wheels, math.nan)
+    flag_steps = {w: dict.fromkeys((nm for nm, _ in FLAG_NAMES), 0) for w in tl.wheels}
+    dec = {w: (_Decimator(n, 2), _Decimator(n, 2), _Decimator(n, 1)) for w in tl.wheels}
+    for t, chunk in a.iter_chunks():
+        for w, e in chunk.items():
+            st = e["state"]
+            finders[w].feed(t, st, e["alpha"])
+            pure[w].feed(t, st == 2, np.full(len(st), math.nan), st == 2)
+            m = _nanmax_abs(e["alpha"])
+            if not math.isnan(m) and (math.isnan(peak[w]) or m > peak[w]):
+                peak[w] = m
+            f = e["flags"].astype(np.int64)
+            for nm, bit in FLAG_NAMES:
+                flag_steps[w][nm] += int(np.count_nonzero(f & bit))
+            d_speed, d_slip, d_state = dec[w]
+            d_speed.feed(t, e["omega_hat"], e["v_over_r"])
+            d_slip.feed(t, e["alpha"], e["alpha_dot"])
+            d_state.feed(t, st.astype(float))
     for name, tw in tl.wheels.items():
-        try:
-            e = estimate(cfg_json, tl.t, tw.omega_meas, tw.u, tl.accel_forward)
-        except ScenarioError as err:
-            raise RobotConfigError(f"{robot.source}: estimator: {err}") from None
-        est = {
-            "omega_meas": tw.omega_meas,
-            "omega_hat": e["omega_hat"],
-            "v_over_r": e["ground_speed"],
-            "alpha": e["alpha"],
-            "alpha_dot": e["alpha_dot"],
-            "state": e["state"].astype(np.uint8),
-            "flags": e["flags"].astype(np.uint32),
-            "input": tw.u,
-            "disturbance": e["disturbance"],
-            "accel": e["accel"],
-            "velocity": e["velocity"],
-        }
-        wheels[name] = WheelAnalysis(
-            name, est, find_events(tl.t, est["state"], est["alpha"]), tw.input_unit
+        d_speed, d_slip, d_state = dec[name]
+        a.wheels[name] = WheelAnalysis(
+            name,
+            finders[name].finish(),
+            tw.input_unit,
+            initial_velocity=v0s[name][0],
+            initial_velocity_from=v0s[name][1],
+            max_abs_alpha=peak[name],
+            flag_steps={k: v for k, v in flag_steps[name].items() if v},
+            steps=n,
+            plot={
+                "speed": d_speed.result(),
+                "slip": d_slip.result(),
+                "state": d_state.result(),
+                "pure_slip": [(s0, s1) for s0, s1, _, _ in pure[name].finish()],
+            },
+            source=_whole(a.wheel_configs[name], tl, name, robot.source, chunk_steps),
         )
-    return Analysis(list(data.sources), robot, data, tl, cfg, wheels)
+    return a
 
 
 def write_outputs(
     a: Analysis, out_dir: str | os.PathLike, *, plots: bool = True
 ) -> dict[str, Path]:
-    """Write the results of an analysis (module docstring); returns the files written."""
+    """Write the results of an analysis (module docstring), the estimates chunk by
+    chunk (:meth:`Analysis.iter_chunks`); returns the files written."""
     out = Path(out_dir)
     units = dict(COLUMNS)
-    paths = write_results(
+    wr = ResultsWriter(
         out,
-        a.t,
-        {w: wa.estimates for w, wa in a.wheels.items()},
-        events=a.events,
+        list(a.wheels),
         time_origin_ns=a.log.time_origin_ns,
         units={**units, "input": _unit(a) if a.robot.motor else ""},
     )
+    try:
+        for t, chunk in a.iter_chunks():
+            wr.write(t, chunk)
+    except BaseException:
+        wr._abort()
+        raise
+    paths = wr.close(a.events)
     p_rep = out / "report.json"
     p_rep.write_text(json.dumps(_json_clean(a.report_dict()), indent=1) + "\n")
     paths["report"] = p_rep
@@ -479,28 +822,28 @@ def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     import matplotlib.pyplot as plt
 
     w = a.wheels[wheel]
-    e = w.estimates
     t = a.t
     fig, axes = plt.subplots(
         4, 1, figsize=(10, 9), sharex=True, gridspec_kw={"height_ratios": [3, 2.2, 2.2, 1]}
     )
-    meas = np.isfinite(e["omega_meas"])
-    tt, om, vr = _decimate(t, e["omega_hat"], e["v_over_r"])
+    om_meas = a.timeline.wheels[wheel].omega_meas
+    meas = np.isfinite(om_meas)
+    tt, om, vr = w.plot["speed"]
     ax = axes[0]
     if meas.any():
-        tm, omm = _decimate(t[meas], e["omega_meas"][meas])
+        tm, omm = _decimate(t[meas], om_meas[meas])
         ax.plot(tm, omm, ".", ms=2.5, color="0.6", label="ω measured", zorder=1)
     ax.plot(tt, om, color="C0", lw=1.2, label="ω̂ (filtered wheel speed)", zorder=3)
     ax.plot(tt, vr, color="C2", lw=1.2, label="v̂/r (ground speed / radius)", zorder=3)
     ax.set_ylabel("wheel speed [rad/s]")
-    ta, al, ad = _decimate(t, e["alpha"], e["alpha_dot"])
+    ta, al, ad = w.plot["slip"]
     axes[1].plot(ta, al, color="C3", lw=1.0)
     axes[1].axhline(0, color="0.5", lw=0.6)
     axes[1].set_ylabel("α̂ = ω̂ − v̂/r [rad/s]")
     axes[2].plot(ta, ad, color="C4", lw=0.8)
     axes[2].axhline(0, color="0.5", lw=0.6)
     axes[2].set_ylabel("dα̂/dt [rad/s²]")
-    ts, st = _decimate(t, e["state"].astype(float))
+    ts, st = w.plot["state"]
     axes[3].step(ts, st, where="post", color="k", lw=1.0)
     axes[3].set_yticks([0, 1, 2, 3])
     axes[3].set_yticklabels(["grip", "losing", "pure slip", "recover"], fontsize=8)
@@ -508,8 +851,7 @@ def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     axes[3].set_ylabel("detector")
     axes[3].set_xlabel("time [s]" + (" since the first stamp" if a.log.time_origin_ns else ""))
     dt = a.timeline.period if math.isfinite(a.timeline.period) else 0.0
-    pure = e["state"] == 2
-    pure_iv = _runs(t, pure)
+    pure_iv = w.plot["pure_slip"]
     for i, ax in enumerate(axes):
         for k, ev in enumerate(w.events):
             ax.axvspan(
@@ -544,13 +886,3 @@ def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
-
-
-def _runs(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
-    m = np.asarray(mask, dtype=bool)
-    if not m.any():
-        return []
-    d = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
-    s = np.flatnonzero(d == 1)
-    e = np.flatnonzero(d == -1) - 1
-    return [(float(t[i]), float(t[j])) for i, j in zip(s, e, strict=True)]

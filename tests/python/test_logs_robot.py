@@ -227,5 +227,10 @@ def test_borealtc_example_loads():
         "wheel_radius": 0.165,
         "model": None,
         "filter": {"speed_noise": 0.05},
-        "accel": {"bias_window": 0.0, "cutoff": 50.0},
+        "accel": {
+            "bias_window": 0.0,
+            "cutoff": 50.0,
+            "initial_velocity": "wheels",
+            "aiding_time_constant": 2.0,
+        },
     }

@@ -7,7 +7,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use traction_core::tire::MagicFormula;
-use traction_sim::estimator::{run_offline, OfflineSpec, OFFLINE_COLUMNS};
+use traction_sim::estimator::{
+    nominal_dt, run_offline, OfflineChain, OfflineSpec, OFFLINE_COLUMNS,
+};
 use traction_sim::{Record, Scenario, ScenarioError};
 
 fn err(e: ScenarioError) -> PyErr {
@@ -190,6 +192,220 @@ fn estimate_offline<'py>(
     Ok(d)
 }
 
+/// One wheel's estimation chain with its state kept between calls, for logs read in
+/// chunks: `Estimator(config_json, dt=None)` then `.run(t, omega, input, accel,
+/// pitch=None)` on consecutive pieces of the log; the outputs equal one
+/// `estimate_offline` call over the whole log when `dt` is that log's nominal step
+/// (`Estimator.nominal_dt(t)`). Without `dt` the first chunk's nominal step is used.
+#[pyclass(module = "traction._native")]
+struct Estimator {
+    spec: OfflineSpec,
+    chain: Option<OfflineChain>,
+}
+
+fn parse_spec(config_json: &str) -> PyResult<OfflineSpec> {
+    serde_json::from_str(config_json)
+        .map_err(|e| PyValueError::new_err(format!("estimator config: {e}")))
+}
+
+#[pymethods]
+impl Estimator {
+    #[new]
+    #[pyo3(signature = (config_json, dt=None))]
+    fn new(config_json: &str, dt: Option<f64>) -> PyResult<Self> {
+        let spec = parse_spec(config_json)?;
+        // Validate now (with a placeholder step when none is given).
+        let probe = OfflineChain::new(&spec, dt.unwrap_or(0.01)).map_err(err)?;
+        Ok(Self {
+            chain: dt.map(|_| probe),
+            spec,
+        })
+    }
+
+    /// Median step [s] of an increasing time axis (what `estimate_offline` uses).
+    #[staticmethod]
+    fn nominal_dt(t: PyReadonlyArray1<'_, f64>) -> f64 {
+        nominal_dt(&t.as_array().to_vec())
+    }
+
+    /// The nominal step [s] in use (None before the first `run` without `dt`).
+    #[getter]
+    fn dt(&self) -> Option<f64> {
+        self.chain.as_ref().map(OfflineChain::nominal_dt)
+    }
+
+    /// Time [s] of the last step run (None before the first).
+    #[getter]
+    fn last_time(&self) -> Option<f64> {
+        self.chain.as_ref().and_then(OfflineChain::last_time)
+    }
+
+    /// Run the next samples; returns the dict of arrays of `estimate_offline`.
+    #[pyo3(signature = (t, omega, input, accel, pitch=None))]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: PyReadonlyArray1<'py, f64>,
+        omega: PyReadonlyArray1<'py, f64>,
+        input: PyReadonlyArray1<'py, f64>,
+        accel: PyReadonlyArray1<'py, f64>,
+        pitch: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let t = t.as_array().to_vec();
+        let omega = omega.as_array().to_vec();
+        let input = input.as_array().to_vec();
+        let accel = accel.as_array().to_vec();
+        let pitch = match pitch {
+            Some(p) => p.as_array().to_vec(),
+            None => vec![f64::NAN; t.len()],
+        };
+        if self.chain.is_none() {
+            self.chain = Some(OfflineChain::new(&self.spec, nominal_dt(&t)).map_err(err)?);
+        }
+        let chain = self.chain.as_mut().expect("built above");
+        let cols = py
+            .detach(|| chain.run(&t, &omega, &input, &accel, &pitch))
+            .map_err(err)?;
+        let d = PyDict::new(py);
+        for (name, col) in OFFLINE_COLUMNS.iter().zip(cols) {
+            d.set_item(*name, PyArray1::from_vec(py, col))?;
+        }
+        Ok(d)
+    }
+}
+
+/// Run `seeds.len()` closed loops of one scenario (TOML text) on the lean path
+/// (`traction_sim::lean`) in parallel on all cores; returns a dict of 1-D arrays,
+/// one entry per run: final_x, displacement, steady_force, peak_force,
+/// max_v_over_r, max_v_over_r_true, alpha_ss_{right,left},
+/// alpha_ss_true_{right,left}, max_voltage_{right,left}, grip_{right,left},
+/// plant_steps; and `wall_s`, the wall time of the batch itself [s].
+///
+/// `epsilon`, `eta` (optional, one per run) override `controller.traction`;
+/// `duration` overrides `timing.duration`. `engine`: "lanes" (default) or
+/// "reference"; `tire`: "table" (default) or "exact"; `sensing`: "simulated"
+/// (default) or "ideal". Raises ValueError naming the run and the field.
+#[pyfunction]
+#[pyo3(signature = (toml, seeds, epsilon=None, eta=None, duration=None, engine="lanes", tire="table", sensing="simulated", steady_window=2.0))]
+#[allow(clippy::too_many_arguments)]
+fn lean_batch<'py>(
+    py: Python<'py>,
+    toml: &str,
+    seeds: Vec<u64>,
+    epsilon: Option<Vec<f64>>,
+    eta: Option<Vec<f64>>,
+    duration: Option<f64>,
+    engine: &str,
+    tire: &str,
+    sensing: &str,
+    steady_window: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use traction_sim::lean::{self, Engine, LeanOptions, Sensing, TireEval};
+    let bad = |what: &str, v: &str, allowed: &str| {
+        PyValueError::new_err(format!("lean_batch: {what} = {v:?}, allowed: {allowed}"))
+    };
+    let opts = LeanOptions {
+        engine: match engine {
+            "lanes" => Engine::Lanes,
+            "reference" => Engine::Reference,
+            _ => return Err(bad("engine", engine, "\"lanes\", \"reference\"")),
+        },
+        tire: match tire {
+            "table" => TireEval::Table,
+            "exact" => TireEval::Exact,
+            _ => return Err(bad("tire", tire, "\"table\", \"exact\"")),
+        },
+        sensing: match sensing {
+            "simulated" => Sensing::Simulated,
+            "ideal" => Sensing::Ideal,
+            _ => return Err(bad("sensing", sensing, "\"simulated\", \"ideal\"")),
+        },
+        steady_window,
+    };
+    let n = seeds.len();
+    for (name, v) in [("epsilon", &epsilon), ("eta", &eta)] {
+        if let Some(v) = v {
+            if v.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "lean_batch: {} seeds but {} values of {name}",
+                    n,
+                    v.len()
+                )));
+            }
+        }
+    }
+    let mut base = Scenario::from_toml(toml).map_err(err)?;
+    if let Some(d) = duration {
+        base.timing.duration = d;
+    }
+    let jobs: Vec<(Scenario, u64)> = (0..n)
+        .map(|j| {
+            let mut s = base.clone();
+            if let Some(e) = &epsilon {
+                s.controller.traction.epsilon = e[j];
+            }
+            if let Some(e) = &eta {
+                s.controller.traction.eta = e[j];
+            }
+            (s, seeds[j])
+        })
+        .collect();
+    let (results, wall) = py.detach(|| {
+        let t = std::time::Instant::now();
+        let r = lean::run_batch(&jobs, &opts);
+        (r, t.elapsed().as_secs_f64())
+    });
+    let mut cols: Vec<(&str, Vec<f64>)> = [
+        "final_x",
+        "displacement",
+        "steady_force",
+        "peak_force",
+        "max_v_over_r",
+        "max_v_over_r_true",
+        "alpha_ss_right",
+        "alpha_ss_left",
+        "alpha_ss_true_right",
+        "alpha_ss_true_left",
+        "max_voltage_right",
+        "max_voltage_left",
+        "grip_right",
+        "grip_left",
+        "plant_steps",
+    ]
+    .iter()
+    .map(|&c| (c, Vec::with_capacity(n)))
+    .collect();
+    for (j, r) in results.into_iter().enumerate() {
+        let s = r.map_err(|e| PyValueError::new_err(format!("run {j}: {e}")))?;
+        let row = [
+            s.final_x,
+            s.displacement,
+            s.steady_force,
+            s.peak_force,
+            s.max_v_over_r,
+            s.max_v_over_r_true,
+            s.alpha_ss[0],
+            s.alpha_ss[1],
+            s.alpha_ss_true[0],
+            s.alpha_ss_true[1],
+            s.max_voltage[0],
+            s.max_voltage[1],
+            s.grip[0],
+            s.grip[1],
+            s.plant_steps as f64,
+        ];
+        for (c, v) in cols.iter_mut().zip(row) {
+            c.1.push(v);
+        }
+    }
+    let d = PyDict::new(py);
+    for (name, col) in cols {
+        d.set_item(name, PyArray1::from_vec(py, col))?;
+    }
+    d.set_item("wall_s", wall)?;
+    Ok(d)
+}
+
 /// The native module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -203,6 +419,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dare_scalar, m)?)?;
     m.add_function(wrap_pyfunction!(dare_2x2, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_offline, m)?)?;
+    m.add_function(wrap_pyfunction!(lean_batch, m)?)?;
+    m.add_class::<Estimator>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -3,11 +3,15 @@
 //! estimation chain built from it: speed filter → α̂, α̇̂ → detector.
 use crate::scenario::{check, ScenarioError};
 use serde::{Deserialize, Serialize};
-use traction_core::detect::{DetectorConfig, DetectorInput, DetectorOutput, TractionDetector};
-use traction_core::estimate::accel::{AccelConditioner, AccelConfig, AccelOutput, AccelSample};
+use traction_core::detect::{
+    DetectorConfig, DetectorInput, DetectorOutput, TractionDetector, TractionState,
+};
+use traction_core::estimate::accel::{
+    AccelConditioner, AccelConfig, AccelOutput, AccelSample, VelocityConfig,
+};
 use traction_core::estimate::kalman::{
-    AugmentedKalman, AugmentedKalmanConfig, ModifiedKalman, ModifiedKalmanConfig, SpeedFilter,
-    SpeedMeasurement, SpeedNoise,
+    AugmentedKalman, AugmentedKalmanConfig, ModifiedKalman, ModifiedKalmanConfig, SpeedEstimate,
+    SpeedFilter, SpeedMeasurement, SpeedNoise,
 };
 use traction_core::estimate::slip::{combine, SlipEstimate};
 use traction_core::estimate::WheelModel;
@@ -86,15 +90,29 @@ pub struct AccelSpec {
     pub cutoff: f64,
     /// Bias used without a window [m/s²], [−100, 100]. Default 0.
     pub initial_bias: f64,
+    /// v̂ at the start [m/s], [−100, 100]. Default 0 (the run starts at rest); for a
+    /// log that starts moving (then use `bias_window` = 0). Logs only (`traction
+    /// analyze`); a scenario refuses a non-zero value.
+    pub initial_velocity: f64,
+    /// Odometry aiding of v̂ [s], [0, 1e4]; 0 = off (default). In the offline chain
+    /// v̂ ← v̂ + (dt/τ)(r·ω̂ − v̂) while the detector says grip (state 0), none
+    /// otherwise: the accelerometer's drift is bounded (a bias b gives b·τ instead of
+    /// b·t) at the price of pulling α̂ toward 0 with time constant τ during grip.
+    /// Choose τ several times longer than a traction-loss episode. Logs only; a
+    /// scenario refuses a non-zero value.
+    pub aiding_time_constant: f64,
 }
 
 impl Default for AccelSpec {
     fn default() -> Self {
         let d = AccelConfig::default();
+        let v = VelocityConfig::default();
         Self {
             bias_window: d.bias_window,
             cutoff: d.cutoff,
             initial_bias: d.initial_bias,
+            initial_velocity: v.initial_velocity,
+            aiding_time_constant: v.aiding_time_constant,
         }
     }
 }
@@ -192,6 +210,32 @@ impl EstimatorSpec {
         }
         check("estimator.filter.speed_noise", f.speed_noise, 0.0, 100.0)?;
         self.accel_config()?;
+        self.velocity_config()?;
+        // The simulator's chain (run.rs) has no odometry reference and starts at rest:
+        // refuse rather than ignore the log-only options.
+        let d = AccelSpec::default();
+        for (name, v, dv) in [
+            (
+                "estimator.accel.initial_velocity",
+                self.accel.initial_velocity,
+                d.initial_velocity,
+            ),
+            (
+                "estimator.accel.aiding_time_constant",
+                self.accel.aiding_time_constant,
+                d.aiding_time_constant,
+            ),
+        ] {
+            if v != dv {
+                return Err(ScenarioError {
+                    field: name.into(),
+                    message: format!(
+                        "{name} = {v}: only for logs (`traction analyze`); a simulated run \
+                         starts at rest and is not aided"
+                    ),
+                });
+            }
+        }
         self.detector.config()?;
         // Build both filters with a dummy model to run the core's checks.
         let noise = SpeedNoise {
@@ -212,6 +256,12 @@ impl EstimatorSpec {
             self.accel.initial_bias,
         )
         .map_err(|e| prefix(e.into()))
+    }
+
+    /// The validated initial velocity and aiding of v̂.
+    pub fn velocity_config(&self) -> Result<VelocityConfig, ScenarioError> {
+        VelocityConfig::new(self.accel.initial_velocity, self.accel.aiding_time_constant)
+            .map_err(|e| prefix(e.into()))
     }
 
     /// A speed filter of `variant` for `model`.
@@ -271,7 +321,20 @@ impl WheelChain {
         dt: f64,
     ) -> ChainOutput {
         let w = self.filter.step(m, dt);
-        let slip = combine(&w, accel, radius);
+        self.judge(&w, accel, radius, dt)
+    }
+
+    /// The rest of a step once the filter has run: α̂, α̇̂ from the filtered speed `w`
+    /// and the accelerometer output, then the detector.
+    #[inline]
+    pub fn judge(
+        &mut self,
+        w: &SpeedEstimate,
+        accel: &AccelOutput,
+        radius: f64,
+        dt: f64,
+    ) -> ChainOutput {
+        let slip = combine(w, accel, radius);
         // Before the accelerometer is calibrated v̂ is not known: do not judge traction.
         let det = if accel.flags & traction_core::flags::CALIBRATING != 0 {
             self.detector.step(
@@ -345,21 +408,173 @@ pub const OFFLINE_COLUMNS: [&str; 10] = [
     "omega_meas",
 ];
 
-/// Run one wheel's estimation chain over a log already on one timeline.
+/// One wheel's whole offline chain — accelerometer conditioner, speed filter, α̂,
+/// detector — with its state kept between calls, so a log can be run in chunks:
+/// [`OfflineChain::run`] over consecutive pieces of a log gives exactly what one call
+/// over the whole log gives (and [`run_offline`] is one such call).
 ///
-/// `t` [s] (increasing; a non-increasing step is flagged `BAD_DT` and held),
-/// `omega` [rad/s] (NaN = no sample at this step), `input` (NaN = unknown),
-/// `accel` forward specific force [m/s²] (NaN = missing), `pitch` [rad] or NaN.
-/// Returns the columns of [`OFFLINE_COLUMNS`].
-pub fn run_offline(
-    spec: &OfflineSpec,
-    t: &[f64],
+/// Order within a step: the speed filter first (ω̂ₖ), then the accelerometer with the
+/// odometry reference v_ref = r·ω̂ₖ when `accel.aiding_time_constant` > 0 and the
+/// detector said grip at the previous step (NaN otherwise: a suspected slip is not
+/// aided away), then α̂ = ω̂ − v̂/r and the detector. Without aiding the filter and
+/// the accelerometer are independent, so this is the order of [`WheelChain::step`].
+#[derive(Debug, Clone)]
+pub struct OfflineChain {
+    radius: f64,
+    dt_nom: f64,
+    aided: bool,
+    accel: AccelConditioner,
+    chain: WheelChain,
+    grip: bool,
+    last_t: Option<f64>,
+}
+
+impl OfflineChain {
+    /// A chain at the start of a log. `dt_nom` [s], (0, 1e3]: the step used for the
+    /// first sample and for the augmented filter's gain (the median step of the log,
+    /// [`nominal_dt`], for results equal to [`run_offline`]'s).
+    ///
+    /// # Errors
+    /// A field out of range (named), no speed noise, or a bad `dt_nom`.
+    pub fn new(spec: &OfflineSpec, dt_nom: f64) -> Result<Self, ScenarioError> {
+        check("wheel_radius", spec.wheel_radius, 1e-4, 10.0)?;
+        let model = match &spec.model {
+            Some(m) => {
+                WheelModel::new(m.inertia, m.damping, m.input_gain).map_err(ScenarioError::from)?
+            }
+            None => WheelModel::kinematic(),
+        };
+        check("dt", dt_nom, 1e-9, 1e3)?;
+        let est = EstimatorSpec {
+            filter: spec.filter.clone(),
+            accel: spec.accel.clone(),
+            detector: spec.detector.clone(),
+        };
+        let angle = spec.filter.angle_noise.unwrap_or(0.0);
+        if angle == 0.0 && spec.filter.speed_noise == 0.0 {
+            return Err(ScenarioError {
+                field: "estimator.filter.angle_noise".into(),
+                message: "set filter.angle_noise [rad] (encoder resolution/√12) or filter.speed_noise [rad/s] for this log".into(),
+            });
+        }
+        let noise = SpeedNoise {
+            angle_std: angle,
+            speed_std: spec.filter.speed_noise,
+        };
+        let filter = est.filter(spec.filter.variant, model, noise, dt_nom)?;
+        let chain = WheelChain {
+            filter,
+            detector: TractionDetector::new(est.detector.config()?),
+        };
+        let acc = est.accel_config()?;
+        let vel = est.velocity_config()?;
+        Ok(Self {
+            radius: spec.wheel_radius,
+            dt_nom,
+            aided: vel.aided(),
+            accel: AccelConditioner::with_velocity(acc, vel),
+            chain,
+            grip: true,
+            last_t: None,
+        })
+    }
+
+    /// The nominal step [s] given to [`OfflineChain::new`].
+    pub fn nominal_dt(&self) -> f64 {
+        self.dt_nom
+    }
+
+    /// Steps run so far have ended at this time [s] (None before the first).
+    pub fn last_time(&self) -> Option<f64> {
+        self.last_t
+    }
+
+    /// One step at time `t` [s]: `omega` [rad/s] (NaN = no sample), `input` (NaN =
+    /// unknown), `accel` forward specific force [m/s²] (NaN = missing), `pitch` [rad]
+    /// (NaN = unknown). Returns the values of [`OFFLINE_COLUMNS`], in order. The step's
+    /// dt is `t` minus the previous call's `t` (the nominal step for the first; a
+    /// non-increasing step is flagged `BAD_DT` and held).
+    #[inline]
+    pub fn step(
+        &mut self,
+        t: f64,
+        omega: f64,
+        input: f64,
+        accel: f64,
+        pitch: f64,
+    ) -> [f64; OFFLINE_COLUMNS.len()] {
+        let dt = match self.last_t {
+            None => self.dt_nom,
+            Some(prev) => t - prev,
+        };
+        self.last_t = Some(t);
+        let w = self
+            .chain
+            .filter
+            .step(SpeedMeasurement { omega, input }, dt);
+        // Odometry reference only while the wheel grips (state of the previous step).
+        let v_ref = if self.aided && self.grip && w.omega.is_finite() {
+            self.radius * w.omega
+        } else {
+            f64::NAN
+        };
+        let a = self.accel.step_aided(
+            AccelSample {
+                forward: accel,
+                pitch,
+            },
+            v_ref,
+            dt,
+        );
+        let o = self.chain.judge(&w, &a, self.radius, dt);
+        self.grip = o.detector.state == TractionState::Grip;
+        [
+            o.slip.omega,
+            o.slip.ground_speed,
+            o.slip.alpha,
+            o.slip.alpha_dot,
+            o.slip.disturbance,
+            a.accel,
+            a.velocity,
+            o.detector.state as u8 as f64,
+            (o.slip.flags | o.detector.flags) as f64,
+            omega,
+        ]
+    }
+
+    /// Run consecutive samples (the arrays of [`run_offline`]) and return the columns
+    /// of [`OFFLINE_COLUMNS`] for them; the state carries over to the next call.
+    ///
+    /// # Errors
+    /// An array whose length differs from `t`'s (nothing is run).
+    pub fn run(
+        &mut self,
+        t: &[f64],
+        omega: &[f64],
+        input: &[f64],
+        accel: &[f64],
+        pitch: &[f64],
+    ) -> Result<Vec<Vec<f64>>, ScenarioError> {
+        let n = t.len();
+        check_lengths(n, omega, input, accel, pitch)?;
+        let mut cols = vec![Vec::with_capacity(n); OFFLINE_COLUMNS.len()];
+        for k in 0..n {
+            let row = self.step(t[k], omega[k], input[k], accel[k], pitch[k]);
+            for (c, v) in cols.iter_mut().zip(row) {
+                c.push(v);
+            }
+        }
+        Ok(cols)
+    }
+}
+
+fn check_lengths(
+    n: usize,
     omega: &[f64],
     input: &[f64],
     accel: &[f64],
     pitch: &[f64],
-) -> Result<Vec<Vec<f64>>, ScenarioError> {
-    let n = t.len();
+) -> Result<(), ScenarioError> {
     for (name, len) in [
         ("omega", omega.len()),
         ("input", input.len()),
@@ -373,72 +588,26 @@ pub fn run_offline(
             });
         }
     }
-    check("wheel_radius", spec.wheel_radius, 1e-4, 10.0)?;
-    let model = match &spec.model {
-        Some(m) => {
-            WheelModel::new(m.inertia, m.damping, m.input_gain).map_err(ScenarioError::from)?
-        }
-        None => WheelModel::kinematic(),
-    };
-    let dt_nom = nominal_dt(t);
-    let est = EstimatorSpec {
-        filter: spec.filter.clone(),
-        accel: spec.accel.clone(),
-        detector: spec.detector.clone(),
-    };
-    let angle = spec.filter.angle_noise.unwrap_or(0.0);
-    if angle == 0.0 && spec.filter.speed_noise == 0.0 {
-        return Err(ScenarioError {
-            field: "estimator.filter.angle_noise".into(),
-            message: "set filter.angle_noise [rad] (encoder resolution/√12) or filter.speed_noise [rad/s] for this log".into(),
-        });
-    }
-    let noise = SpeedNoise {
-        angle_std: angle,
-        speed_std: spec.filter.speed_noise,
-    };
-    let filter = est.filter(spec.filter.variant, model, noise, dt_nom)?;
-    let mut chain = WheelChain {
-        filter,
-        detector: TractionDetector::new(est.detector.config()?),
-    };
-    let mut acc = AccelConditioner::new(est.accel_config()?);
-    let mut cols = vec![Vec::with_capacity(n); OFFLINE_COLUMNS.len()];
-    for k in 0..n {
-        let dt = if k == 0 { dt_nom } else { t[k] - t[k - 1] };
-        let a = acc.step(
-            AccelSample {
-                forward: accel[k],
-                pitch: pitch[k],
-            },
-            dt,
-        );
-        let o = chain.step(
-            SpeedMeasurement {
-                omega: omega[k],
-                input: input[k],
-            },
-            &a,
-            spec.wheel_radius,
-            dt,
-        );
-        let row = [
-            o.slip.omega,
-            o.slip.ground_speed,
-            o.slip.alpha,
-            o.slip.alpha_dot,
-            o.slip.disturbance,
-            a.accel,
-            a.velocity,
-            o.detector.state as u8 as f64,
-            (o.slip.flags | o.detector.flags) as f64,
-            omega[k],
-        ];
-        for (c, v) in cols.iter_mut().zip(row) {
-            c.push(v);
-        }
-    }
-    Ok(cols)
+    Ok(())
+}
+
+/// Run one wheel's estimation chain over a log already on one timeline: an
+/// [`OfflineChain`] with the log's [`nominal_dt`], run once over all of it.
+///
+/// `t` [s] (increasing; a non-increasing step is flagged `BAD_DT` and held),
+/// `omega` [rad/s] (NaN = no sample at this step), `input` (NaN = unknown),
+/// `accel` forward specific force [m/s²] (NaN = missing), `pitch` [rad] or NaN.
+/// Returns the columns of [`OFFLINE_COLUMNS`].
+pub fn run_offline(
+    spec: &OfflineSpec,
+    t: &[f64],
+    omega: &[f64],
+    input: &[f64],
+    accel: &[f64],
+    pitch: &[f64],
+) -> Result<Vec<Vec<f64>>, ScenarioError> {
+    check_lengths(t.len(), omega, input, accel, pitch)?;
+    OfflineChain::new(spec, nominal_dt(t))?.run(t, omega, input, accel, pitch)
 }
 
 /// Median step of an increasing time axis (a robust nominal dt).
@@ -453,4 +622,148 @@ pub fn nominal_dt(t: &[f64]) -> f64 {
     }
     d.sort_by(|a, b| a.partial_cmp(b).unwrap());
     d[d.len() / 2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(accel: AccelSpec) -> OfflineSpec {
+        OfflineSpec {
+            wheel_radius: 0.1,
+            model: None,
+            filter: FilterSpec {
+                speed_noise: 0.05,
+                ..FilterSpec::default()
+            },
+            accel,
+            detector: DetectorSpec::default(),
+        }
+    }
+
+    /// A log that starts moving at 0.2 m/s (2 rad/s), wheel speed at 1/10 of the
+    /// accelerometer's rate, a biased accelerometer, and a spin-up (slip) at 6–7 s.
+    fn log(n: usize) -> [Vec<f64>; 5] {
+        let dt = 0.01;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
+        let omega = t
+            .iter()
+            .enumerate()
+            .map(|(k, &tk)| {
+                if k % 10 != 0 {
+                    f64::NAN
+                } else if (6.0..7.0).contains(&tk) {
+                    2.0 + 20.0 * (tk - 6.0)
+                } else {
+                    2.0
+                }
+            })
+            .collect();
+        let input = vec![f64::NAN; n];
+        let accel = t.iter().map(|&tk| 0.04 + 0.05 * (7.0 * tk).sin()).collect();
+        let pitch = vec![f64::NAN; n];
+        [t, omega, input, accel, pitch]
+    }
+
+    fn col<'a>(cols: &'a [Vec<f64>], name: &str) -> &'a [f64] {
+        &cols[OFFLINE_COLUMNS.iter().position(|c| *c == name).unwrap()]
+    }
+
+    #[test]
+    fn chunks_equal_one_call() {
+        let [t, om, u, a, p] = log(1234);
+        let accel = AccelSpec {
+            bias_window: 0.0,
+            initial_velocity: 0.2,
+            aiding_time_constant: 3.0,
+            ..AccelSpec::default()
+        };
+        let s = spec(accel);
+        let whole = run_offline(&s, &t, &om, &u, &a, &p).unwrap();
+        let mut chain = OfflineChain::new(&s, nominal_dt(&t)).unwrap();
+        let mut got = vec![Vec::new(); OFFLINE_COLUMNS.len()];
+        let mut k = 0;
+        for len in [1, 0, 7, 100, 333, 1000] {
+            let e = (k + len).min(t.len());
+            let c = chain
+                .run(&t[k..e], &om[k..e], &u[k..e], &a[k..e], &p[k..e])
+                .unwrap();
+            for (g, c) in got.iter_mut().zip(c) {
+                g.extend(c);
+            }
+            k = e;
+        }
+        assert_eq!(k, t.len());
+        for (g, w) in got.iter().zip(&whole) {
+            assert_eq!(g.len(), w.len());
+            for (x, y) in g.iter().zip(w) {
+                assert!(x.to_bits() == y.to_bits(), "{x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn aiding_bounds_the_drift_and_initial_velocity_removes_the_start_offset() {
+        let [t, om, u, a, p] = log(2000);
+        let base = AccelSpec {
+            bias_window: 0.0,
+            ..AccelSpec::default()
+        };
+        let plain = run_offline(&spec(base.clone()), &t, &om, &u, &a, &p).unwrap();
+        let v0 = AccelSpec {
+            initial_velocity: 0.2,
+            ..base.clone()
+        };
+        let started = run_offline(&spec(v0.clone()), &t, &om, &u, &a, &p).unwrap();
+        let aided_spec = AccelSpec {
+            aiding_time_constant: 2.0,
+            ..v0
+        };
+        let aided = run_offline(&spec(aided_spec), &t, &om, &u, &a, &p).unwrap();
+        // At the start α̂ ≈ ω − 0 = 2 rad/s without v₀, ≈ 0 with it.
+        assert!((col(&plain, "alpha")[5] - 2.0).abs() < 0.1);
+        assert!(col(&started, "alpha")[5].abs() < 0.1);
+        // The bias 0.04 m/s² drifts v̂ by 0.04·t: at 5.9 s (before the slip)
+        // 0.24 m/s, α̂ ≈ −2.4 rad/s unaided; aided, the error tends to b·τ/r = 0.8
+        // rad/s (0.95 of it after 2.95 τ), plus ≈ 0.1 rad/s from the sine.
+        let k = 590;
+        let (free, aid) = (col(&started, "alpha")[k], col(&aided, "alpha")[k]);
+        assert!((free + 2.4).abs() < 0.2, "{free}");
+        assert!((aid + 0.8).abs() < 0.15, "{aid}");
+        // The spin-up at 6–7 s is still a traction loss when aided.
+        let state = col(&aided, "state");
+        assert!((600..720).any(|k| state[k] != 0.0));
+        // Defaults: the aided machinery changes nothing.
+        let d = run_offline(&spec(base.clone()), &t, &om, &u, &a, &p).unwrap();
+        assert_eq!(format!("{d:?}"), format!("{plain:?}"));
+    }
+
+    #[test]
+    fn scenario_refuses_log_only_options_and_ranges_are_named() {
+        let mut e = EstimatorSpec::default();
+        assert!(e.validate(0.01).is_ok());
+        e.accel.aiding_time_constant = 2.0;
+        assert_eq!(
+            e.validate(0.01).unwrap_err().field,
+            "estimator.accel.aiding_time_constant"
+        );
+        let s = spec(AccelSpec {
+            aiding_time_constant: -1.0,
+            ..AccelSpec::default()
+        });
+        let err = OfflineChain::new(&s, 0.01).unwrap_err();
+        assert_eq!(err.field, "estimator.accel.aiding_time_constant");
+        let s = spec(AccelSpec {
+            initial_velocity: f64::NAN,
+            ..AccelSpec::default()
+        });
+        let err = OfflineChain::new(&s, 0.01).unwrap_err();
+        assert_eq!(err.field, "estimator.accel.initial_velocity");
+        assert_eq!(
+            OfflineChain::new(&spec(AccelSpec::default()), 0.0)
+                .unwrap_err()
+                .field,
+            "dt"
+        );
+    }
 }

@@ -34,6 +34,7 @@ from .streams import LogData, ReadReport, Stream, StreamReport, WheelLog
 from .timeline import Timeline, TimelineWheel, build_timeline
 from .writers import (
     Event,
+    ResultsWriter,
     robot_toml_path,
     sim_robot_config,
     write_results,
@@ -50,6 +51,7 @@ __all__ = [
     "LogError",
     "MotorConfig",
     "ReadReport",
+    "ResultsWriter",
     "RobotConfig",
     "RobotConfigError",
     "Stream",

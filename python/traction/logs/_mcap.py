@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["McapFormatError", "iter_batches"]
+__all__ = ["McapFormatError", "McapWriter", "iter_batches", "write_mcap"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = (
@@ -205,6 +205,280 @@ def _record(op: int, body: bytes) -> bytes:
     return struct.pack("<BQ", op, len(body)) + body
 
 
+def _compressor():
+    try:
+        from compression import zstd  # type: ignore[import-not-found]
+
+        return zstd.compress
+    except ImportError:
+        try:
+            from backports import zstd  # type: ignore[no-redef]
+
+            return zstd.compress
+        except ImportError:  # pragma: no cover
+            import zstandard
+
+            return zstandard.ZstdCompressor().compress
+
+
+_HEAD = np.dtype(
+    [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8")]
+)
+
+
+class McapWriter:
+    """Write an indexed, zstd-chunked MCAP file incrementally (one schema, fixed-size
+    messages per channel), with bounded memory: messages are given in time-ordered
+    batches (:meth:`add`) and written a chunk at a time.
+
+    Parameters
+    ----------
+    path : path
+    schema : (name, encoding, data)
+        The one schema (id 1), e.g. ``("traction_msgs/msg/WheelSlip", "ros2msg", defn)``.
+    channels : list of (topic, message_encoding, metadata)
+        Channel ids 1, 2, ... in this order, all with the schema.
+    metadata : list of (name, dict)
+        Written after the messages (at :meth:`close`).
+    chunk_messages : int
+        Messages per chunk.
+
+    The file is the same, byte for byte, however the messages are split into batches:
+    a chunk holds the next ``chunk_messages`` messages in (time, channel) order. It has
+    the summary section (schema, channels, statistics, chunk indexes, metadata index)
+    and a message index per chunk, so readers seek by time. Kept in memory: the
+    messages not yet in a chunk (fewer than ``chunk_messages`` after each batch) and
+    one chunk index record per chunk.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        schema: tuple[str, str, bytes],
+        channels: list[tuple[str, str, dict[str, str]]],
+        metadata: list[tuple[str, dict[str, str]]] = (),  # type: ignore[assignment]
+        profile: str = "ros2",
+        library: str = "traction",
+        chunk_messages: int = 20_000,
+    ):
+        self.path = Path(path)
+        self._compress = _compressor()
+        self._nch = len(channels)
+        self._metadata = list(metadata)
+        self._chunk_messages = int(chunk_messages)
+        sname, senc, sdata = schema
+        self._schema_rec = _record(
+            _OP_SCHEMA,
+            struct.pack("<H", 1) + _s(sname) + _s(senc) + struct.pack("<I", len(sdata)),
+        ) + bytes(sdata)
+        self._ch_recs = [
+            _record(_OP_CHANNEL, struct.pack("<HH", c + 1, 1) + _s(topic) + _s(enc) + _map(meta))
+            for c, (topic, enc, meta) in enumerate(channels)
+        ]
+        self._f = open(self.path, "wb")  # noqa: SIM115 (closed in close())
+        self._pos = 0
+        self._write(MAGIC + _record(_OP_HEADER, _s(profile) + _s(library)))
+        self._write(self._schema_rec + b"".join(self._ch_recs))
+        self._chunk_indexes: list[bytes] = []
+        self._counts = [0] * self._nch  # messages written to chunks, per channel
+        self._added = [0] * self._nch  # messages added, per channel
+        # not yet in a chunk: the (time, channel) sequence, and per channel its rows
+        self._p_ch = np.zeros(0, np.int64)
+        self._p_t = np.zeros(0, np.int64)
+        self._p_rows: list[np.ndarray | None] = [None] * self._nch
+        self._last_t: int | None = None
+        self._t_min: int | None = None
+        self._t_max: int | None = None
+        self._closed = False
+
+    def _write(self, b: bytes) -> None:
+        self._f.write(b)
+        self._pos += len(b)
+
+    def __enter__(self) -> McapWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is None:
+            self.close()
+        else:
+            self._f.close()
+
+    def add(self, messages: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Add a batch: one ``(log_time_ns, data)`` per channel.
+
+        ``log_time_ns`` int64, shape (n_c,), non-decreasing and not earlier than any
+        message of a previous batch; ``data`` uint8, shape (n_c, L_c): the serialized
+        messages of the channel (all of one size). The publish time is the log time;
+        sequence numbers count from 0 per channel.
+        """
+        if len(messages) != self._nch:
+            raise ValueError("one (log_time, data) pair per channel")
+        times = [np.asarray(t, dtype=np.int64) for t, _ in messages]
+        datas = [np.ascontiguousarray(d, dtype=np.uint8) for _, d in messages]
+        for c, (t, d) in enumerate(zip(times, datas, strict=True)):
+            if d.ndim != 2 or d.shape[0] != len(t):
+                raise ValueError(f"channel {c}: data must be (n, L) with n = len(log_time)")
+            prev = self._p_rows[c]
+            if prev is not None and len(d) and prev.shape[1] != d.shape[1]:
+                raise ValueError(
+                    f"channel {c}: messages of {d.shape[1]} bytes, before {prev.shape[1]}"
+                )
+        ch_of = np.concatenate([np.full(len(t), c, dtype=np.int64) for c, t in enumerate(times)])
+        t_all = np.concatenate(times) if times else np.zeros(0, np.int64)
+        if len(t_all):
+            lo, hi = int(t_all.min()), int(t_all.max())
+            if self._last_t is not None and lo < self._last_t:
+                raise ValueError("a batch has messages earlier than the previous batch's")
+            self._last_t = hi
+            self._t_min = lo if self._t_min is None else min(self._t_min, lo)
+            self._t_max = hi if self._t_max is None else max(self._t_max, hi)
+        order = np.lexsort((ch_of, t_all))
+        self._p_ch = np.concatenate([self._p_ch, ch_of[order]])
+        self._p_t = np.concatenate([self._p_t, t_all[order]])
+        for c, d in enumerate(datas):
+            prev = self._p_rows[c]
+            if prev is None:
+                self._p_rows[c] = d
+            elif len(d):
+                self._p_rows[c] = np.concatenate([prev, d])
+            self._added[c] += len(d)
+        while len(self._p_ch) >= self._chunk_messages:
+            self._chunk(self._chunk_messages)
+
+    def _chunk(self, k: int) -> None:
+        """Write the first ``k`` pending messages as one chunk and its message indexes."""
+        nch = self._nch
+        chs, ts = self._p_ch[:k], self._p_t[:k]
+        self._p_ch, self._p_t = self._p_ch[k:], self._p_t[k:]
+        rec_size = np.array(
+            [9 + 22 + (r.shape[1] if r is not None else 0) for r in self._p_rows], dtype=np.int64
+        )
+        sizes = rec_size[chs]
+        offs = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        buf = np.zeros(int(sizes.sum()), dtype=np.uint8)
+        msg_index: dict[int, bytes] = {}
+        for c in range(nch):
+            m = chs == c
+            if not m.any():
+                continue
+            n = int(m.sum())
+            all_rows = self._p_rows[c]
+            assert all_rows is not None
+            rows, self._p_rows[c] = all_rows[:n], all_rows[n:]
+            ids = self._counts[c] + np.arange(n, dtype=np.int64)
+            head = np.zeros(n, dtype=_HEAD)
+            head["op"] = _OP_MESSAGE
+            head["len"] = 22 + rows.shape[1]
+            head["ch"] = c + 1
+            head["seq"] = ids & 0xFFFFFFFF
+            head["lt"] = ts[m]
+            head["pt"] = ts[m]
+            full = np.concatenate([head.view(np.uint8).reshape(n, 31), rows], axis=1)
+            dst = offs[m][:, None] + np.arange(full.shape[1])
+            buf[dst] = full
+            ix = np.zeros(n, dtype=[("t", "<u8"), ("o", "<u8")])
+            ix["t"], ix["o"] = ts[m], offs[m]
+            body = ix.tobytes()
+            msg_index[c + 1] = struct.pack("<HI", c + 1, len(body)) + body
+            self._counts[c] += n
+        raw = buf.tobytes()
+        comp = self._compress(raw)
+        t0, t1 = int(ts.min()), int(ts.max())
+        chunk_body = (
+            struct.pack("<QQQI", t0, t1, len(raw), 0)
+            + _s("zstd")
+            + struct.pack("<Q", len(comp))
+            + comp
+        )
+        chunk_start = self._pos
+        self._write(_record(_OP_CHUNK, chunk_body))
+        chunk_len = self._pos - chunk_start
+        mi_start = self._pos
+        mi_offsets = {}
+        for cid, body in msg_index.items():
+            mi_offsets[cid] = self._pos
+            self._write(_record(_OP_MESSAGE_INDEX, body))
+        mi_len = self._pos - mi_start
+        offs_body = b"".join(struct.pack("<HQ", k_, v) for k_, v in mi_offsets.items())
+        self._chunk_indexes.append(
+            _record(
+                _OP_CHUNK_INDEX,
+                struct.pack("<QQQQ", t0, t1, chunk_start, chunk_len)
+                + struct.pack("<I", len(offs_body))
+                + offs_body
+                + struct.pack("<Q", mi_len)
+                + _s("zstd")
+                + struct.pack("<QQ", len(comp), len(raw)),
+            )
+        )
+
+    def close(self) -> Path:
+        """Write the last chunk, the metadata and the summary; close the file."""
+        if self._closed:
+            return self.path
+        if len(self._p_ch):
+            self._chunk(len(self._p_ch))
+        nch = self._nch
+        meta_index = []
+        for name, d in self._metadata:
+            start = self._pos
+            self._write(_record(_OP_METADATA, _s(name) + _map(d)))
+            meta_index.append(
+                _record(_OP_METADATA_INDEX, struct.pack("<QQ", start, self._pos - start) + _s(name))
+            )
+        self._write(_record(_OP_DATA_END, struct.pack("<I", 0)))
+        summary_start = self._pos
+        groups: list[tuple[int, int, int]] = []
+
+        def group(op: int, recs: list[bytes]) -> None:
+            if not recs:
+                return
+            g0 = self._pos
+            for r in recs:
+                self._write(r)
+            groups.append((op, g0, self._pos - g0))
+
+        group(_OP_SCHEMA, [self._schema_rec])
+        group(_OP_CHANNEL, self._ch_recs)
+        counts = self._counts
+        n_total = int(sum(counts))
+        cmc = b"".join(struct.pack("<HQ", c + 1, counts[c]) for c in range(nch))
+        stats = _record(
+            _OP_STATISTICS,
+            struct.pack(
+                "<QHIIII",
+                n_total,
+                1,
+                nch,
+                0,
+                len(self._metadata),
+                len(self._chunk_indexes),
+            )
+            + struct.pack(
+                "<QQ",
+                int(self._t_min) if n_total and self._t_min is not None else 0,
+                int(self._t_max) if n_total and self._t_max is not None else 0,
+            )
+            + struct.pack("<I", len(cmc))
+            + cmc,
+        )
+        group(_OP_STATISTICS, [stats])
+        group(_OP_CHUNK_INDEX, self._chunk_indexes)
+        group(_OP_METADATA_INDEX, meta_index)
+        summary_offset_start = self._pos
+        for op, g0, glen in groups:
+            self._write(_record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, g0, glen)))
+        self._write(
+            _record(_OP_FOOTER, struct.pack("<QQI", summary_start, summary_offset_start, 0))
+        )
+        self._write(MAGIC)
+        self._f.close()
+        self._closed = True
+        return self.path
+
+
 def write_mcap(
     path: str | Path,
     *,
@@ -216,190 +490,30 @@ def write_mcap(
     library: str = "traction",
     chunk_messages: int = 20_000,
 ) -> Path:
-    """Write an indexed, zstd-chunked MCAP file in bulk (one schema, fixed-size messages).
+    """Write an indexed, zstd-chunked MCAP file in bulk (one schema, fixed-size messages):
+    one :class:`McapWriter` batch.
 
     Parameters
     ----------
-    schema : (name, encoding, data)
-        The one schema (id 1), e.g. ``("traction_msgs/msg/WheelSlip", "ros2msg", defn)``.
-    channels : list of (topic, message_encoding, metadata)
-        Channel ids 1, 2, ... in this order, all with the schema.
+    schema, channels, metadata, chunk_messages
+        As :class:`McapWriter`.
     messages : list of (log_time_ns, data) per channel
         ``log_time_ns`` int64, shape (n_c,), non-decreasing; ``data`` uint8, shape
         (n_c, L_c): the serialized messages of the channel (all of one size). The
         publish time is the log time; sequence numbers count from 0 per channel.
-    metadata : list of (name, dict)
-    chunk_messages : int
-        Messages per chunk.
-
-    The file has the summary section (schema, channels, statistics, chunk indexes,
-    metadata index) and a message index per chunk, so readers seek by time.
     """
+    w = McapWriter(
+        path,
+        schema=schema,
+        channels=channels,
+        metadata=metadata,
+        profile=profile,
+        library=library,
+        chunk_messages=chunk_messages,
+    )
     try:
-        from compression import zstd  # type: ignore[import-not-found]
-
-        compress = zstd.compress
-    except ImportError:
-        try:
-            from backports import zstd  # type: ignore[no-redef]
-
-            compress = zstd.compress
-        except ImportError:  # pragma: no cover
-            import zstandard
-
-            compress = zstandard.ZstdCompressor().compress
-    nch = len(channels)
-    if len(messages) != nch:
-        raise ValueError("one (log_time, data) pair per channel")
-    # one global order by (time, channel)
-    times = [np.asarray(t, dtype=np.int64) for t, _ in messages]
-    datas = [np.ascontiguousarray(d, dtype=np.uint8) for _, d in messages]
-    for c, (t, d) in enumerate(zip(times, datas, strict=True)):
-        if d.ndim != 2 or d.shape[0] != len(t):
-            raise ValueError(f"channel {c}: data must be (n, L) with n = len(log_time)")
-    ch_of = np.concatenate([np.full(len(t), c, dtype=np.int64) for c, t in enumerate(times)])
-    idx_of = np.concatenate([np.arange(len(t), dtype=np.int64) for t in times])
-    t_all = np.concatenate(times) if times else np.zeros(0, np.int64)
-    order = np.lexsort((ch_of, t_all))
-    rec_size = np.array([9 + 22 + d.shape[1] for d in datas], dtype=np.int64)
-
-    out = bytearray(MAGIC)
-    out += _record(_OP_HEADER, _s(profile) + _s(library))
-    sname, senc, sdata = schema
-    schema_rec = _record(
-        _OP_SCHEMA, struct.pack("<H", 1) + _s(sname) + _s(senc) + struct.pack("<I", len(sdata))
-    )
-    schema_rec += bytes(sdata)
-    ch_recs = [
-        _record(_OP_CHANNEL, struct.pack("<HH", c + 1, 1) + _s(topic) + _s(enc) + _map(meta))
-        for c, (topic, enc, meta) in enumerate(channels)
-    ]
-    out += schema_rec
-    for r in ch_recs:
-        out += r
-    chunk_indexes: list[bytes] = []
-    counts = [0] * nch
-    for s0 in range(0, len(order), chunk_messages):
-        sel = order[s0 : s0 + chunk_messages]
-        chs, ids, ts = ch_of[sel], idx_of[sel], t_all[sel]
-        sizes = rec_size[chs]
-        offs = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-        buf = np.zeros(int(sizes.sum()), dtype=np.uint8)
-        msg_index: dict[int, bytes] = {}
-        for c in range(nch):
-            m = chs == c
-            if not m.any():
-                continue
-            rows = datas[c][ids[m]]
-            n = len(rows)
-            head = np.zeros(
-                n,
-                dtype=np.dtype(
-                    [
-                        ("op", "u1"),
-                        ("len", "<u8"),
-                        ("ch", "<u2"),
-                        ("seq", "<u4"),
-                        ("lt", "<u8"),
-                        ("pt", "<u8"),
-                    ]
-                ),
-            )
-            head["op"] = _OP_MESSAGE
-            head["len"] = 22 + datas[c].shape[1]
-            head["ch"] = c + 1
-            head["seq"] = ids[m] & 0xFFFFFFFF
-            head["lt"] = ts[m]
-            head["pt"] = ts[m]
-            full = np.concatenate([head.view(np.uint8).reshape(n, 31), rows], axis=1)
-            dst = offs[m][:, None] + np.arange(full.shape[1])
-            buf[dst] = full
-            ix = np.zeros(n, dtype=[("t", "<u8"), ("o", "<u8")])
-            ix["t"], ix["o"] = ts[m], offs[m]
-            body = ix.tobytes()
-            msg_index[c + 1] = struct.pack("<HI", c + 1, len(body)) + body
-            counts[c] += n
-        raw = buf.tobytes()
-        comp = compress(raw)
-        t0, t1 = int(ts.min()), int(ts.max())
-        chunk_body = (
-            struct.pack("<QQQI", t0, t1, len(raw), 0)
-            + _s("zstd")
-            + struct.pack("<Q", len(comp))
-            + comp
-        )
-        chunk_start = len(out)
-        out += _record(_OP_CHUNK, chunk_body)
-        chunk_len = len(out) - chunk_start
-        mi_start = len(out)
-        mi_offsets = {}
-        for cid, body in msg_index.items():
-            mi_offsets[cid] = len(out)
-            out += _record(_OP_MESSAGE_INDEX, body)
-        mi_len = len(out) - mi_start
-        offs_body = b"".join(struct.pack("<HQ", k, v) for k, v in mi_offsets.items())
-        chunk_indexes.append(
-            _record(
-                _OP_CHUNK_INDEX,
-                struct.pack("<QQQQ", t0, t1, chunk_start, chunk_len)
-                + struct.pack("<I", len(offs_body))
-                + offs_body
-                + struct.pack("<Q", mi_len)
-                + _s("zstd")
-                + struct.pack("<QQ", len(comp), len(raw)),
-            )
-        )
-    meta_index = []
-    for name, d in metadata:
-        start = len(out)
-        out += _record(_OP_METADATA, _s(name) + _map(d))
-        meta_index.append(
-            _record(_OP_METADATA_INDEX, struct.pack("<QQ", start, len(out) - start) + _s(name))
-        )
-    out += _record(_OP_DATA_END, struct.pack("<I", 0))
-    summary_start = len(out)
-    groups: list[tuple[int, int, int]] = []
-
-    def group(op: int, recs: list[bytes]) -> None:
-        nonlocal out
-        if not recs:
-            return
-        g0 = len(out)
-        for r in recs:
-            out += r
-        groups.append((op, g0, len(out) - g0))
-
-    group(_OP_SCHEMA, [schema_rec])
-    group(_OP_CHANNEL, ch_recs)
-    n_total = int(sum(counts))
-    cmc = b"".join(struct.pack("<HQ", c + 1, counts[c]) for c in range(nch))
-    stats = _record(
-        _OP_STATISTICS,
-        struct.pack(
-            "<QHIIII",
-            n_total,
-            1,
-            nch,
-            0,
-            len(metadata),
-            len(chunk_indexes),
-        )
-        + struct.pack(
-            "<QQ",
-            int(t_all.min()) if n_total else 0,
-            int(t_all.max()) if n_total else 0,
-        )
-        + struct.pack("<I", len(cmc))
-        + cmc,
-    )
-    group(_OP_STATISTICS, [stats])
-    group(_OP_CHUNK_INDEX, chunk_indexes)
-    group(_OP_METADATA_INDEX, meta_index)
-    summary_offset_start = len(out)
-    for op, g0, glen in groups:
-        out += _record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, g0, glen))
-    out += _record(_OP_FOOTER, struct.pack("<QQI", summary_start, summary_offset_start, 0))
-    out += MAGIC
-    p = Path(path)
-    p.write_bytes(bytes(out))
-    return p
+        w.add(messages)
+    except BaseException:
+        w._f.close()
+        raise
+    return w.close()

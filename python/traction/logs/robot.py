@@ -75,7 +75,11 @@ Schema (every key except ``robot.wheel_radius`` and ``wheels[].name`` is optiona
 
     [estimator.filter]         # passed verbatim to the native estimator, which validates it;
                                #   angle_noise defaults to 2 pi / counts_per_rev / sqrt(12)
-    [estimator.accel]          # merged over {"bias_window": stationary_window, "cutoff": 50}
+    [estimator.accel]          # merged over {"bias_window": stationary_window, "cutoff": 50};
+                               #   also initial_velocity [m/s] (default 0) or "wheels" (the
+                               #   first wheel-speed sample x wheel_radius, traction.analysis),
+                               #   aiding_time_constant [s] (default 0 = off): v pulled toward
+                               #   r*omega_hat while the detector says grip
     [estimator.detector]
 
 Input gain G [N m per unit of input, at the wheel]: voltage: ``torque_per_volt`` or

@@ -46,6 +46,7 @@ from .robot import STANDARD_GRAVITY, RobotConfig
 __all__ = [
     "REQUIRED_ESTIMATES",
     "Event",
+    "ResultsWriter",
     "write_results",
     "write_sim_log_bag",
     "write_sim_log_csv",
@@ -112,6 +113,217 @@ def _event_dict(e: Event | Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
+class ResultsWriter:
+    """Write the results of :func:`write_results` incrementally, one chunk of timeline
+    steps at a time, with memory bounded by a chunk (streaming analysis of long logs).
+
+    ``ResultsWriter(out_dir, wheels, ...)``, then :meth:`write` for consecutive chunks
+    (times increasing), then :meth:`close` with the events. The files are those of
+    :func:`write_results` over the concatenated chunks: CSV and MCAP byte for byte,
+    Parquet with the same table (one row group per chunk). The columns of each wheel
+    are fixed by the first chunk.
+
+    Parameters
+    ----------
+    out_dir : path
+        Created if missing.
+    wheels : sequence of str
+        The wheels, in the order of the MCAP channels.
+    time_origin_ns, frame_id, topic_prefix, units
+        As :func:`write_results`.
+    """
+
+    def __init__(
+        self,
+        out_dir: str | Path,
+        wheels: Sequence[str],
+        *,
+        time_origin_ns: int = 0,
+        frame_id: str = "base_link",
+        topic_prefix: str = "/traction",
+        units: Mapping[str, str] | None = None,
+    ):
+        self.out = Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.wheels = list(wheels)
+        self.time_origin_ns = int(time_origin_ns)
+        self.frame_id = frame_id
+        self.unit_of = {**UNITS, **(units or {})}
+        self.paths: dict[str, Path] = {}
+        self._columns: dict[str, list[str]] = {}
+        self._csv: dict[str, Any] = {}
+        self._pq: dict[str, Any] = {}
+        self._schema: dict[str, Any] = {}
+        self._files: list[Any] = []
+        self._steps = 0
+        self._mcap = _mcap.McapWriter(
+            self.out / "traction.mcap",
+            schema=(_cdr.WHEEL_SLIP_TYPE, "ros2msg", _cdr.WHEEL_SLIP_MSGDEF.encode()),
+            channels=[(f"{topic_prefix}/{w}/slip", "cdr", {}) for w in self.wheels],
+            metadata=[
+                (
+                    "traction",
+                    {"time_origin_ns": str(self.time_origin_ns), "wheels": ",".join(self.wheels)},
+                )
+            ],
+        )
+        self._closed = False
+
+    def __enter__(self) -> ResultsWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if exc[0] is None:
+            self.close()
+        else:
+            self._abort()
+
+    @property
+    def steps(self) -> int:
+        """Timeline steps written so far."""
+        return self._steps
+
+    def write(self, t: np.ndarray, estimates: Mapping[str, Mapping[str, np.ndarray]]) -> None:
+        """Write the next chunk: ``t`` [s], shape (n,), and per wheel its columns.
+
+        Raises
+        ------
+        ValueError
+            A wheel missing or unknown, a required column missing, a column not of
+            shape (n,), columns different from the first chunk's, non-finite t, or a
+            stamp before ``time_origin_ns``.
+        """
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+        import pyarrow.parquet as pq
+
+        t = np.asarray(t, dtype=np.float64)
+        if not np.isfinite(t).all():
+            raise ValueError("t must be finite")
+        n = len(t)
+        if set(estimates) != set(self.wheels):
+            raise ValueError(
+                f"estimates for wheels {sorted(estimates)}, the writer has {self.wheels}"
+            )
+        estimates = {
+            w: (
+                {**e, "v_over_r": e["ground_speed"]}
+                if "v_over_r" not in e and "ground_speed" in e
+                else e
+            )
+            for w, e in estimates.items()
+        }
+        for wheel, est in estimates.items():
+            missing = [c for c in REQUIRED_ESTIMATES if c not in est]
+            if missing:
+                raise ValueError(f"estimates for wheel {wheel!r} lack {missing}")
+            bad = [c for c, v in est.items() if np.shape(v) != (n,)]
+            if bad:
+                raise ValueError(
+                    f"estimates for wheel {wheel!r}: columns {bad} are not of shape ({n},)"
+                )
+            if wheel in self._columns and list(est) != self._columns[wheel]:
+                raise ValueError(
+                    f"estimates for wheel {wheel!r}: columns {list(est)}, the first chunk "
+                    f"had {self._columns[wheel]}"
+                )
+        stamp_ns = self.time_origin_ns + np.round(t * 1e9).astype(np.int64)
+        if n and stamp_ns.min() < 0:
+            raise ValueError("time_origin_ns + t must be >= 0 for MCAP log times")
+
+        msgs = []
+        for wheel in self.wheels:
+            est = estimates[wheel]
+            cols: dict[str, Any] = {"time": pa.array(t)}
+            fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
+            for c, v in est.items():
+                v = np.asarray(v)
+                if c == "state":
+                    arr = pa.array(v.astype(np.uint8))
+                elif c == "flags":
+                    arr = pa.array(v.astype(np.uint32))
+                else:
+                    arr = pa.array(v.astype(np.float64) if v.dtype.kind != "b" else v)
+                cols[c] = arr
+                fields.append(pa.field(c, arr.type, metadata={"unit": self.unit_of.get(c, "")}))
+            if wheel not in self._columns:
+                self._columns[wheel] = list(est)
+                self._schema[wheel] = pa.schema(
+                    fields,
+                    metadata={"time_origin_ns": str(self.time_origin_ns), "wheel": wheel},
+                )
+                p_csv = self.out / f"estimates_{wheel}.csv"
+                p_pq = self.out / f"estimates_{wheel}.parquet"
+                self._csv[wheel] = pacsv.CSVWriter(
+                    str(p_csv), self._schema[wheel], write_options=_csv_options()
+                )
+                self._pq[wheel] = pq.ParquetWriter(str(p_pq), self._schema[wheel])
+                self._files += [self._csv[wheel], self._pq[wheel]]
+                self.paths[f"csv:{wheel}"] = p_csv
+                self.paths[f"parquet:{wheel}"] = p_pq
+            table = pa.Table.from_arrays(list(cols.values()), schema=self._schema[wheel])
+            self._csv[wheel].write_table(table)
+            self._pq[wheel].write_table(table)
+            vals = {c: np.asarray(est[c]) for c in REQUIRED_ESTIMATES}
+            raws = _cdr.encode_wheel_slip(stamp_ns, wheel, vals, frame_id=self.frame_id)
+            rows = (
+                np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(n, -1)
+                if n
+                else np.zeros((0, 1), dtype=np.uint8)
+            )
+            msgs.append((stamp_ns, rows))
+        self._mcap.add(msgs)
+        self._steps += n
+
+    def close(
+        self, events: Mapping[str, Sequence[Event | Mapping[str, Any]]] | None = None
+    ) -> dict[str, Path]:
+        """Finish the files and write ``events.json``; returns the files written (as
+        :func:`write_results`)."""
+        if self._closed:
+            return self.paths
+        if events is not None:
+            unknown = set(events) - set(self.wheels)
+            if unknown:
+                self._abort()
+                raise ValueError(f"events for unknown wheel(s) {sorted(unknown)}")
+        if len(self._columns) < len(self.wheels):  # nothing written: an empty log
+            empty = np.zeros(0)
+            self.write(empty, {w: {c: empty for c in REQUIRED_ESTIMATES} for w in self.wheels})
+        for f in self._files:
+            f.close()
+        ev = {w: [_event_dict(e) for e in (events or {}).get(w, [])] for w in self.wheels}
+        p_ev = self.out / "events.json"
+        p_ev.write_text(
+            json.dumps(
+                {
+                    "time_origin_ns": self.time_origin_ns,
+                    "units": {"start": "s", "end": "s", "peak_alpha": "rad/s"},
+                    "wheels": ev,
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+        self.paths["events"] = p_ev
+        self.paths["mcap"] = self._mcap.close()
+        self._closed = True
+        return {k: self.paths[k] for k in self._order()}
+
+    def _order(self) -> list[str]:
+        keys = [k for w in self.wheels for k in (f"csv:{w}", f"parquet:{w}")]
+        return [*keys, "events", "mcap"]
+
+    def _abort(self) -> None:
+        for f in self._files:
+            try:
+                f.close()
+            except Exception:  # noqa: BLE001 (closing after an error)
+                pass
+        self._mcap._f.close()
+        self._closed = True
+
+
 def write_results(
     out_dir: str | Path,
     t: np.ndarray,
@@ -124,6 +336,8 @@ def write_results(
     units: Mapping[str, str] | None = None,
 ) -> dict[str, Path]:
     """Write per-wheel estimates (CSV, Parquet), events.json and an MCAP of WheelSlip.
+
+    All at once: one :class:`ResultsWriter` chunk.
 
     Parameters
     ----------
@@ -156,108 +370,25 @@ def write_results(
     ValueError
         A required column missing, a length mismatch, non-finite t.
     """
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t = np.asarray(t, dtype=np.float64)
-    if not np.isfinite(t).all():
-        raise ValueError("t must be finite")
-    n = len(t)
-    estimates = {
-        w: (
-            {**e, "v_over_r": e["ground_speed"]}
-            if "v_over_r" not in e and "ground_speed" in e
-            else e
-        )
-        for w, e in estimates.items()
-    }
-    for wheel, est in estimates.items():
-        missing = [c for c in REQUIRED_ESTIMATES if c not in est]
-        if missing:
-            raise ValueError(f"estimates for wheel {wheel!r} lack {missing}")
-        bad = [c for c, v in est.items() if np.shape(v) != (n,)]
-        if bad:
-            raise ValueError(
-                f"estimates for wheel {wheel!r}: columns {bad} are not of shape ({n},)"
-            )
     if events is not None:
         unknown = set(events) - set(estimates)
         if unknown:
             raise ValueError(f"events for unknown wheel(s) {sorted(unknown)}")
-
-    unit_of = {**UNITS, **(units or {})}
-    paths: dict[str, Path] = {}
-    for wheel, est in estimates.items():
-        cols: dict[str, Any] = {"time": pa.array(t)}
-        fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})]
-        for c, v in est.items():
-            v = np.asarray(v)
-            if c == "state":
-                arr = pa.array(v.astype(np.uint8))
-            elif c == "flags":
-                arr = pa.array(v.astype(np.uint32))
-            else:
-                arr = pa.array(v.astype(np.float64) if v.dtype.kind != "b" else v)
-            cols[c] = arr
-            fields.append(pa.field(c, arr.type, metadata={"unit": unit_of.get(c, "")}))
-        table = pa.Table.from_arrays(
-            list(cols.values()),
-            schema=pa.schema(
-                fields, metadata={"time_origin_ns": str(time_origin_ns), "wheel": wheel}
-            ),
-        )
-        p_csv = out / f"estimates_{wheel}.csv"
-        pacsv.write_csv(table, p_csv, _csv_options())
-        p_pq = out / f"estimates_{wheel}.parquet"
-        pq.write_table(table, p_pq)
-        paths[f"csv:{wheel}"] = p_csv
-        paths[f"parquet:{wheel}"] = p_pq
-
-    ev = {w: [_event_dict(e) for e in (events or {}).get(w, [])] for w in estimates}
-    p_ev = out / "events.json"
-    p_ev.write_text(
-        json.dumps(
-            {
-                "time_origin_ns": int(time_origin_ns),
-                "units": {"start": "s", "end": "s", "peak_alpha": "rad/s"},
-                "wheels": ev,
-            },
-            indent=2,
-        )
-        + "\n"
+    w = ResultsWriter(
+        out_dir,
+        list(estimates),
+        time_origin_ns=time_origin_ns,
+        frame_id=frame_id,
+        topic_prefix=topic_prefix,
+        units=units,
     )
-    paths["events"] = p_ev
-
-    stamp_ns = int(time_origin_ns) + np.round(t * 1e9).astype(np.int64)
-    if n and stamp_ns.min() < 0:
-        raise ValueError("time_origin_ns + t must be >= 0 for MCAP log times")
-    p_mcap = out / "traction.mcap"
-    msgs = []
-    channels = []
-    for wheel, est in estimates.items():
-        vals = {c: np.asarray(est[c]) for c in REQUIRED_ESTIMATES}
-        raws = _cdr.encode_wheel_slip(stamp_ns, wheel, vals, frame_id=frame_id)
-        rows = (
-            np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(n, -1)
-            if n
-            else np.zeros((0, 1), dtype=np.uint8)
-        )
-        channels.append((f"{topic_prefix}/{wheel}/slip", "cdr", {}))
-        msgs.append((stamp_ns, rows))
-    _mcap.write_mcap(
-        p_mcap,
-        schema=(_cdr.WHEEL_SLIP_TYPE, "ros2msg", _cdr.WHEEL_SLIP_MSGDEF.encode()),
-        channels=channels,
-        messages=msgs,
-        metadata=[
-            ("traction", {"time_origin_ns": str(time_origin_ns), "wheels": ",".join(estimates)})
-        ],
-    )
-    paths["mcap"] = p_mcap
-    return paths
+    try:
+        w.write(t, estimates)
+    except BaseException:
+        w._abort()
+        raise
+    return w.close(events)
 
 
 # --------------------------------------------------------------------------- sim logs

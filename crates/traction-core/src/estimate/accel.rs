@@ -356,7 +356,11 @@ mod tests {
         let mut c = AccelConditioner::with_velocity(no_window(), vel);
         for k in 0..200 {
             let f = if k > 20 { 0.7 } else { 0.0 };
-            let r = if k % 2 == 0 { Real::NAN } else { Real::INFINITY };
+            let r = if k % 2 == 0 {
+                Real::NAN
+            } else {
+                Real::INFINITY
+            };
             assert_eq!(free.step(sample(f), DT), c.step_aided(sample(f), r, DT));
         }
         // During the bias window (the robot at rest) the reference is not used.
