@@ -115,6 +115,7 @@ fn config(u: &mut Unstructured) -> Result<tr_pipeline_config> {
     maybe!(traction.decay_rate);
     maybe!(traction.epsilon);
     maybe!(traction.eta);
+    maybe!(traction.smoothing);
     Ok(c)
 }
 
@@ -308,6 +309,7 @@ fn to_rust(c: &tr_pipeline_config) -> PipelineConfig {
     p.traction.decay_rate = c.traction.decay_rate;
     p.traction.epsilon = c.traction.epsilon;
     p.traction.eta = c.traction.eta;
+    p.traction.smoothing = c.traction.smoothing;
     p
 }
 

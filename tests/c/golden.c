@@ -6,6 +6,11 @@
  * (detector state, flags) exactly. Also checks the actuator contract on every
  * step: the voltage is finite and within +-motor.voltage_limit.
  *
+ * Case 0 runs every default (tr_pipeline_config_default: the Table 2 traction
+ * controller, slip_inertia 1 and a 0.1 s low-pass on nu): the replay also checks
+ * that it covers a traction loss handled by the traction controller (the
+ * detector leaves grip and nu cuts at least half of the tracker's torque).
+ *
  * Build and run: tests/c/run.sh. Exit status 0 only if every step matches.
  */
 #include <math.h>
@@ -25,7 +30,7 @@ static int configure(int which, tr_pipeline_config *cfg) {
         return -1;
     }
     switch (which) {
-    case 0: /* every default */
+    case 0: /* every default (traction: slip_inertia 1, smoothing 0.1 s) */
         return 0;
     case 1: /* modified filter, output feedback, 12-bit counter, measured voltage, no traction */
         cfg->filter.variant = TR_FILTER_MODIFIED;
@@ -108,6 +113,8 @@ int main(int argc, char **argv) {
     tr_config_error err;
     int current = -1;
     long passed = 0, failed = 0, reported = 0;
+    long loss_step = -1;   /* case 0: first step out of grip */
+    double best_cut = 0.0; /* case 0: largest -nu/|tau| out of grip */
     int i;
     FILE *fp = fopen(path, "r");
 
@@ -210,6 +217,17 @@ int main(int argc, char **argv) {
                 }
             }
         }
+        if (which == 0 && o.state != TR_STATE_GRIP) {
+            if (loss_step < 0) {
+                loss_step = step;
+            }
+            if (fabs(o.tracker_torque) > 0.1) {
+                double cut = -o.traction_torque / fabs(o.tracker_torque);
+                if (cut > best_cut) {
+                    best_cut = cut;
+                }
+            }
+        }
         if (!isfinite(o.voltage) || fabs(o.voltage) > cfg.motor.voltage_limit) {
             fprintf(stderr, "case %d step %d: voltage %g breaks the actuator contract\n", which,
                     step, o.voltage);
@@ -224,6 +242,17 @@ int main(int argc, char **argv) {
     fclose(fp);
     printf("golden: %ld steps, largest relative error %.3g (tolerance %.0e)\n", passed + failed,
            max_err, TOL);
+    if (loss_step < 0 || best_cut < 0.5) {
+        fprintf(stderr,
+                "golden: case 0 (defaults) does not show a traction loss handled by the traction "
+                "controller (first step out of grip %ld, largest cut %.0f%% of tau)\n",
+                loss_step, 100.0 * best_cut);
+        ++failed;
+    } else {
+        printf("golden: case 0 (defaults) leaves grip at step %ld, the traction controller cuts "
+               "up to %.0f%% of tau\n",
+               loss_step, 100.0 * best_cut);
+    }
     printf("%ld passed, %ld failed\n", passed, failed);
     return failed == 0 && passed > 0 ? 0 : 1;
 }

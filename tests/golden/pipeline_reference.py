@@ -26,7 +26,9 @@ One step of length dt, in order:
    with rho(x) of eq. 36, conditional anti-windup; or output feedback
    u = (B/K) th_r' - K e - Ki int e, tau = K u;
 8. traction: nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - e^{-a|alpha|}),
-   phi = tau + nu clipped at K*u_max, u = phi/K;
+   low-passed nu_f = c nu_f + (1 - c) nu, c = e^{-dt/T} (T = traction.smoothing; 0: nu_f =
+   nu), phi = tau + nu_f clipped at K*u_max, u = phi/K; a missing alpha holds the static
+   nu (the low-pass runs on towards it) and never raises |phi| above its last valid value;
 9. final clip to +-u_max.
 
 Usage::
@@ -129,10 +131,11 @@ class Config:
     discrete_layer: bool = True
     # traction
     traction_enabled: bool = True
-    slip_inertia: float = 0.1
+    slip_inertia: float = 1.0
     decay_rate: float = 0.2
     traction_epsilon: float = 5.0
     eta: float = 1.0
+    smoothing: float = 0.1  # low-pass time constant on nu [s]; 0 = the law as printed
 
 
 def clamp_sym(x: float, limit: float) -> float:
@@ -576,13 +579,18 @@ class OutputFeedback:
 
 
 class Traction:
-    """Eq. 37-51: phi = tau + nu, nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - g),
-    g = exp(-a |alpha|); a missing alpha holds nu and never raises |phi|."""
+    """Eq. 37-51: nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - g), g = exp(-a |alpha|);
+    phi = tau + nu_f with nu_f = c nu_f + (1 - c) nu, c = exp(-dt/T_nu), the first-order
+    low-pass of ``traction.smoothing`` (T_nu = 0: nu_f = nu, no state). A missing alpha
+    holds the static nu (nu_f keeps converging to it) and caps |phi| at the last |phi|
+    applied with a valid alpha (0 before the first): losing the slip never raises the
+    torque. The pipeline never steps it with a bad dt (those steps return early)."""
 
     def __init__(self, cfg: Config):
         self.c = cfg
-        self.hold_nu = 0.0
-        self.hold_phi = 0.0
+        self.hold_nu = 0.0  # static nu of the last valid alpha
+        self.hold_abs_phi = 0.0  # |phi| applied at the last valid alpha
+        self.nu_f = 0.0
 
     def step(self, alpha, tau, dt):
         c = self.c
@@ -591,26 +599,33 @@ class Traction:
         if not math.isfinite(tau):
             return 0.0, 0.0, 0.0, fl | MISSING_INPUT
         tau = clamp_sym(tau, k * umax)
-        eta_abs = c.eta * abs(tau)
-        valid = True
         if not c.traction_enabled:
-            nu, phi = 0.0, tau
-        elif math.isfinite(alpha):
+            applied, voltage, sat = actuator(tau, k, umax)
+            return 0.0, applied, voltage, fl | (SATURATED if sat else 0)
+        eta_abs = c.eta * abs(tau)
+        valid = math.isfinite(alpha)
+        if valid:
             g = float(np.exp(-c.decay_rate * abs(alpha)))  # eq. 40
             w = alpha * (1.0 - g) / c.slip_inertia  # eq. 47
             nu = -eta_abs * float(np.tanh(3.0 * w / c.traction_epsilon))  # eq. 49
-            phi = tau + nu  # eq. 42
         else:
             fl |= MISSING_SLIP
             nu = self.hold_nu
-            phi = clamp_sym(tau + self.hold_nu, abs(self.hold_phi))
-            valid = False
+        if c.smoothing > 0.0:
+            coef = float(np.exp(-dt / c.smoothing))
+            self.nu_f = coef * self.nu_f + (1.0 - coef) * nu
+            nu_out = self.nu_f
+        else:
+            nu_out = nu
+        phi = tau + nu_out  # eq. 42
+        if not valid:
+            phi = clamp_sym(phi, self.hold_abs_phi)
         applied, voltage, sat = actuator(phi, k, umax)
         if sat:
             fl |= SATURATED
         if valid:
-            self.hold_nu, self.hold_phi = nu, applied
-        return nu, applied, voltage, fl
+            self.hold_nu, self.hold_abs_phi = nu, abs(applied)
+        return nu_out, applied, voltage, fl
 
 
 # ------------------------------------------------------------------- pipeline
@@ -780,7 +795,11 @@ class Pipeline:
 
 # ------------------------------------------------------------------- scenario
 CASES = {
-    # Case 0: every default (augmented filter, sliding-mode tracker, traction control on).
+    # Case 0: every default (augmented filter, sliding-mode tracker, traction control on
+    # as in the Table 2 reproduction: slip_inertia 1, smoothing 0.1 s). The tether stalls
+    # the robot, the wheel loses grip (detector: losing traction) and the traction
+    # controller cuts the saturated tracker's torque, holding the slip at a few rad/s
+    # (check_loss_handled).
     0: {},
     # Case 1: the thesis's estimation experiment: modified filter, output-feedback
     # tracker, traction controller off; a 12-bit counter that wraps every revolution,
@@ -958,11 +977,35 @@ def summary(text: str) -> str:
             flags |= int(r["flags"])
         amax = max(float(r["alpha"]) for r in rs)
         vmax = max(abs(float(r["voltage"])) for r in rs)
+        numin = min(float(r["traction_torque"]) for r in rs)
         lines.append(
             f"case {case}: {len(rs)} steps, detector states {states}, max alpha {amax:.2f} "
-            f"rad/s, max |u| {vmax:.2f} V, flags seen {flags:#x}"
+            f"rad/s, min nu {numin:.2f} N*m, max |u| {vmax:.2f} V, flags seen {flags:#x}"
         )
     return "\n".join(lines)
+
+
+def check_loss_handled(text: str, case: int = 0) -> str | None:
+    """None if `case` (the defaults) leaves grip and the traction controller handles it:
+    alpha beyond the detector's loss_slip, the correction cutting at least half of the
+    tracker's torque while not in grip, and |alpha| bounded; else what is missing."""
+    rows = [r for r in csv.DictReader(io.StringIO(text)) if int(r["case"]) == case]
+    lost = [r for r in rows if int(r["state"]) != GRIP]
+    if not lost:
+        return f"case {case}: the detector never leaves grip"
+    if max(float(r["alpha"]) for r in lost) <= Config().loss_slip:
+        return f"case {case}: no slip beyond loss_slip"
+    cut = max(
+        -float(r["traction_torque"]) / abs(float(r["tracker_torque"]))
+        for r in lost
+        if abs(float(r["tracker_torque"])) > 0.1
+    )
+    if cut < 0.5:
+        return f"case {case}: the traction controller cuts at most {cut:.0%} of tau"
+    tail = [float(r["alpha"]) for r in rows[-25:]]
+    if max(tail) > 5.0 or min(tail) < 1.0:
+        return f"case {case}: slip not held in [1, 5] rad/s over the last 0.25 s"
+    return None
 
 
 def main(argv=None) -> int:
@@ -971,6 +1014,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=CSV_PATH)
     args = ap.parse_args(argv)
     text = render()
+    problem = check_loss_handled(text)
+    if problem is not None:
+        print(f"the golden scenario lost its traction-loss coverage: {problem}")
+        return 1
     if args.check:
         old = args.out.read_text() if args.out.exists() else ""
         if old != text:

@@ -41,8 +41,13 @@
 //!    is calibrating v̂ is unknown and the detector is fed zeros (grip).
 //! 7. **Tracker** on (θ, ω̂, reference): output feedback (eq. 24–29, its voltage
 //!    is turned into τ = K·u) or sliding mode (eq. 30–36, τ directly).
-//! 8. **Traction controller** (eq. 37–51) on (α̂, τ): φ = τ + ν, clipped, u = φ/K.
-//!    With `traction.enabled = false` φ = τ.
+//! 8. **Traction controller** (eq. 37–51) on (α̂, τ): ν of the static law
+//!    (eq. 49), low-passed with `traction.smoothing` T_ν,
+//!    `ν_f = c·ν_f + (1 − c)·ν`, `c = exp(−dt/T_ν)` (T_ν = 0: ν_f = ν, the law as
+//!    printed), φ = τ + ν_f, clipped, u = φ/K. With `traction.enabled = false`
+//!    φ = τ. While α̂ is missing the low-pass runs on towards the last valid ν and
+//!    |φ| is at most its last valid value. Why a sampled loop needs the low-pass:
+//!    [`crate::control::traction`], "Sampled implementation".
 //! 9. **Final guard:** u is clipped to ±`motor.voltage_limit`; a NaN maps to 0.
 //!
 //! # Bad input
@@ -277,11 +282,19 @@ impl Default for SmcSettings {
 }
 
 /// Traction controller settings (eq. 37–51, Table 2).
+///
+/// The defaults are the controller of the Table 2 reproduction
+/// (`scenarios/table2.toml`, experiment 5): Ĵ_s = 1.0 and a 0.1 s low-pass on ν.
+/// The law as printed (`smoothing = 0`) limit-cycles at half the sample rate on
+/// the default wheel at 100 Hz (J = 1e-3 kg·m²): its slope dν/dα exceeds the
+/// sampled loop's gain margin ([`crate::control::traction`], "Sampled
+/// implementation").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TractionSettings {
     /// `false`: ν = 0, the tracker drives alone (Table 2, experiment 7). Default `true`.
     pub enabled: bool,
-    /// Slip-scaling inertia Ĵ_s of w = (α/Ĵ_s)(1 − g) [kg·m²], (0, 1e3]. Default 0.1.
+    /// Slip-scaling inertia Ĵ_s of w = (α/Ĵ_s)(1 − g) [kg·m²], (0, 1e3]: a tuning
+    /// scale (w depends on ε·Ĵ_s only). Default 1.0 (Table 2's calibration).
     pub slip_inertia: Real,
     /// Decay rate a of g(α) = exp(−a|α|) [s/rad], (0, 1e3]. Default 0.2 (Table 2's
     /// −0.2 read as a rate).
@@ -290,16 +303,21 @@ pub struct TractionSettings {
     pub epsilon: Real,
     /// Relative robust gain η (η_abs = η·|τ|) [-], [0, 100]. Default 1.
     pub eta: Real,
+    /// Time constant T_ν of the first-order low-pass on ν before it is summed
+    /// with τ \[s\], [0, 10]; 0 = the static law as printed. Default 0.1 (ten samples
+    /// at 100 Hz: the sampled loop's gain margin ×20, the same equilibrium).
+    pub smoothing: Real,
 }
 
 impl Default for TractionSettings {
     fn default() -> Self {
         Self {
             enabled: true,
-            slip_inertia: 0.1,
+            slip_inertia: 1.0,
             decay_rate: 0.2,
             epsilon: 5.0,
             eta: 1.0,
+            smoothing: 0.1,
         }
     }
 }
@@ -380,8 +398,8 @@ impl PipelineConfig {
     /// The first offending field is named by its dotted path, e.g.
     /// `encoder.counts_per_rev`, `motor.voltage_limit`, `filter.process_noise`,
     /// `accel.cutoff`, `detector.onset_slip`, `tracker.kp`, `smc.k0`,
-    /// `traction.eta`, or `filter.riccati` when no steady-state filter gain exists
-    /// at `sample_period`.
+    /// `traction.eta`, `traction.smoothing`, or `filter.riccati` when no
+    /// steady-state filter gain exists at `sample_period`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.build().map(|_| ())
     }
@@ -488,14 +506,17 @@ impl PipelineConfig {
             TrackerKind::OutputFeedback => Tracker::OutputFeedback(SpeedTracker::new(of)),
         };
         let tr = &self.traction;
-        let traction = TractionController::new(traction::Config::new(traction::Params {
-            slip_inertia: tr.slip_inertia,
-            decay_rate: tr.decay_rate,
-            epsilon: tr.epsilon,
-            eta: tr.eta,
-            enabled: tr.enabled,
-            actuator,
-        })?);
+        let traction = TractionController::new(
+            traction::Config::new(traction::Params {
+                slip_inertia: tr.slip_inertia,
+                decay_rate: tr.decay_rate,
+                epsilon: tr.epsilon,
+                eta: tr.eta,
+                enabled: tr.enabled,
+                actuator,
+            })?
+            .with_smoothing(tr.smoothing)?,
+        );
         Ok(Blocks {
             filter,
             accel: AccelConditioner::new(accel),
@@ -583,7 +604,8 @@ pub struct PipelineOutput {
     pub state_changed: bool,
     /// Tracker torque τ [N·m] (clipped to the actuator; output feedback: K·u).
     pub tracker_torque: Real,
-    /// Traction correction ν [N·m] (0 when disabled).
+    /// Traction correction ν [N·m] summed with τ: the low-passed ν_f with
+    /// `traction.smoothing` > 0 (0 when disabled).
     pub traction_torque: Real,
     /// Applied torque φ = τ + ν [N·m], within ±K·u_max.
     pub torque: Real,
@@ -1022,6 +1044,67 @@ mod tests {
         (worst, after, seen, out)
     }
 
+    /// The closed loop of [`closed_loop`], every output (grip lost at `t_loss`).
+    fn trace(cfg: PipelineConfig, t_loss: Real, steps: usize) -> std::vec::Vec<PipelineOutput> {
+        let mut p = Pipeline::new(cfg).unwrap();
+        let mut rig = Rig {
+            omega: 0.0,
+            theta: 0.0,
+            v: 0.0,
+            accel: 0.0,
+        };
+        let q = cfg.rad_per_count();
+        let mut outs = std::vec::Vec::new();
+        for k in 0..steps {
+            let t = k as Real * 0.01;
+            let counts = floor(rig.theta / q) as i64;
+            let (th, om) = ramp(t);
+            let out = p.step(input(Position::Counts(counts), rig.accel, om, th), 0.01);
+            outs.push(out);
+            let grip = if t < t_loss { 1.0 } else { 0.05 };
+            rig.step(out.voltage, grip, 3.0, 1e-4, 100);
+        }
+        outs
+    }
+
+    /// Mean |Δu| between successive samples [V].
+    fn chatter(outs: &[PipelineOutput]) -> Real {
+        let sum: Real = outs
+            .windows(2)
+            .map(|w| fabs(w[1].voltage - w[0].voltage))
+            .sum();
+        sum / (outs.len() - 1) as Real
+    }
+
+    #[test]
+    fn defaults_are_table2_and_handle_a_loss_without_chatter() {
+        let d = PipelineConfig::default();
+        assert_eq!((d.traction.slip_inertia, d.traction.smoothing), (1.0, 0.1));
+        // Grip lost at 2 s: over the last 2 s of a 6 s run the default controller
+        // holds the slip steady; the law as printed (no low-pass, the former
+        // Ĵ_s = 0.1) chatters at half the sample rate.
+        let outs = trace(d, 2.0, 600);
+        let tail = &outs[400..];
+        let du = chatter(tail);
+        assert!(du < 0.1, "default: mean |Δu| {du} V");
+        let alpha_min = tail.iter().map(|o| o.alpha).fold(Real::MAX, Real::min);
+        let nu_max = tail
+            .iter()
+            .map(|o| o.traction_torque)
+            .fold(Real::MIN, Real::max);
+        assert!(alpha_min > 1.0, "still slipping: α̂ ≥ {alpha_min}");
+        assert!(nu_max < -0.1, "ν cuts the tracker: ν ≤ {nu_max}");
+        assert!(tail.iter().all(|o| o.state != TractionState::Grip));
+        let mut printed = d;
+        printed.traction.slip_inertia = 0.1;
+        printed.traction.smoothing = 0.0;
+        let du_p = chatter(&trace(printed, 2.0, 600)[400..]);
+        assert!(
+            du_p > 0.5 && du_p > 20.0 * du,
+            "printed: {du_p} V vs {du} V"
+        );
+    }
+
     #[test]
     fn defaults_validate_and_fit_in_2k() {
         let p = Pipeline::new(PipelineConfig::default()).unwrap();
@@ -1068,6 +1151,12 @@ mod tests {
         let mut c = d();
         c.traction.eta = -1.0;
         assert_eq!(field(c), "traction.eta");
+        let mut c = d();
+        c.traction.smoothing = -0.1;
+        assert_eq!(field(c), "traction.smoothing");
+        let mut c = d();
+        c.traction.smoothing = Real::NAN;
+        assert_eq!(field(c), "traction.smoothing");
         let mut c = d();
         c.detector.release_slip = 10.0;
         assert_eq!(field(c), "detector.release_slip");

@@ -364,7 +364,8 @@ typedef struct tr_smc_config {
 } tr_smc_config;
 
 /**
- * Traction controller (`cfg.traction`), Table 2.
+ * Traction controller (`cfg.traction`): the defaults are the Table 2
+ * reproduction's (scenarios/table2.toml, experiment 5), low-pass on ν included.
  */
 typedef struct tr_traction_config {
   /**
@@ -372,7 +373,7 @@ typedef struct tr_traction_config {
    */
   uint8_t enabled;
   /**
-   * Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 0.1.
+   * Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 1.
    */
   double slip_inertia;
   /**
@@ -387,6 +388,12 @@ typedef struct tr_traction_config {
    * Relative robust gain η [-], [0, 100]. Default 1.
    */
   double eta;
+  /**
+   * Time constant of the first-order low-pass on ν before φ = τ + ν [s],
+   * [0, 10]; 0 = the static law as printed, which limit-cycles at half the
+   * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
+   */
+  double smoothing;
 } tr_traction_config;
 
 /**
@@ -675,7 +682,8 @@ const char *tr_flag_name(uint32_t flag);
 /**
  * Fill `cfg` with the documented defaults (the thesis's rig: 0.05 m wheel,
  * 4096 counts/rev, 12 V gearmotor, 100 Hz, augmented filter, sliding-mode
- * tracker, traction controller on with Table 2 experiment 5's gains).
+ * tracker, traction controller on with Table 2 experiment 5's gains as the
+ * Table 2 reproduction runs them: slip_inertia 1, smoothing 0.1 s).
  *
  * # Safety
  * `cfg` is NULL or points to writable memory for one `tr_pipeline_config`.

@@ -305,13 +305,14 @@ pub struct tr_smc_config {
     pub discrete_layer: u8,
 }
 
-/// Traction controller (`cfg.traction`), Table 2.
+/// Traction controller (`cfg.traction`): the defaults are the Table 2
+/// reproduction's (scenarios/table2.toml, experiment 5), low-pass on ν included.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct tr_traction_config {
     /// Non-zero: on (default 1); 0: the tracker drives alone.
     pub enabled: u8,
-    /// Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 0.1.
+    /// Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 1.
     pub slip_inertia: f64,
     /// Decay rate a of g = exp(-a|α|) [s/rad], (0, 1e3]. Default 0.2.
     pub decay_rate: f64,
@@ -319,6 +320,10 @@ pub struct tr_traction_config {
     pub epsilon: f64,
     /// Relative robust gain η [-], [0, 100]. Default 1.
     pub eta: f64,
+    /// Time constant of the first-order low-pass on ν before φ = τ + ν [s],
+    /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the
+    /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
+    pub smoothing: f64,
 }
 
 /// Configuration of one wheel's pipeline: fill with `tr_pipeline_config_default`,
@@ -545,6 +550,7 @@ fn config_to_c(c: &PipelineConfig) -> tr_pipeline_config {
             decay_rate: d(c.traction.decay_rate),
             epsilon: d(c.traction.epsilon),
             eta: d(c.traction.eta),
+            smoothing: d(c.traction.smoothing),
         },
     }
 }
@@ -634,6 +640,7 @@ fn config_from_c(c: &tr_pipeline_config) -> Result<PipelineConfig, &'static str>
             decay_rate: r(c.traction.decay_rate),
             epsilon: r(c.traction.epsilon),
             eta: r(c.traction.eta),
+            smoothing: r(c.traction.smoothing),
         },
     })
 }
@@ -819,7 +826,8 @@ fn guarded(f: impl FnOnce() -> tr_status) -> tr_status {
 
 /// Fill `cfg` with the documented defaults (the thesis's rig: 0.05 m wheel,
 /// 4096 counts/rev, 12 V gearmotor, 100 Hz, augmented filter, sliding-mode
-/// tracker, traction controller on with Table 2 experiment 5's gains).
+/// tracker, traction controller on with Table 2 experiment 5's gains as the
+/// Table 2 reproduction runs them: slip_inertia 1, smoothing 0.1 s).
 ///
 /// # Safety
 /// `cfg` is NULL or points to writable memory for one `tr_pipeline_config`.
@@ -1113,6 +1121,31 @@ mod tests {
         );
         assert_eq!(text(&e.field), "detector.onset_slip");
         assert!(e.value.is_nan());
+        // The core's dotted paths are the C member paths.
+        let mut c = default_cfg();
+        c.traction.smoothing = 11.0;
+        assert_eq!(
+            unsafe { tr_pipeline_config_check(&c, &mut e) },
+            TR_ERR_CONFIG_OUT_OF_RANGE
+        );
+        assert_eq!(text(&e.field), "traction.smoothing");
+        assert_eq!((e.value, e.min, e.max), (11.0, 0.0, 10.0));
+    }
+
+    #[test]
+    fn defaults_are_the_table2_controller() {
+        let c = default_cfg();
+        assert_eq!(c.traction.enabled, 1);
+        assert_eq!(
+            (
+                c.traction.slip_inertia,
+                c.traction.decay_rate,
+                c.traction.epsilon,
+                c.traction.eta,
+                c.traction.smoothing
+            ),
+            (1.0, 0.2, 5.0, 1.0, 0.1)
+        );
     }
 
     #[test]

@@ -21,12 +21,20 @@
 //!
 //! With `traction.kind = "none"` and the output-feedback tracker the voltage is
 //! the tracker's own (bit-identical to the estimation scenarios).
+//!
+//! `controller.traction.smoothing` (the low-pass T_ν on ν that a sampled
+//! implementation of the continuous law needs, `traction_core::control::traction`
+//! module docs) is the core's: the slip-velocity controller is built with
+//! `Config::with_smoothing`, and the slip-ratio baseline's ν goes through the same
+//! `traction::Smoother`; ν, φ and the missing-slip hold are the core's in both.
 use crate::run::nominal_model;
 use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
 use traction_core::control::slip_ratio::{self, SlipRatioController};
 use traction_core::control::smc::{self, Actuator, SlidingModeTracker};
 use traction_core::control::tracker::{SpeedTracker, TrackerConfig, TrackerInput};
-use traction_core::control::traction::{self, thesis_neighbourhood_bound, TractionController};
+use traction_core::control::traction::{
+    self, thesis_neighbourhood_bound, Smoother, TractionController,
+};
 use traction_core::flags;
 
 /// One sample of a wheel controller's inputs.
@@ -55,7 +63,8 @@ pub struct ControlOutput {
     pub voltage: f64,
     /// Tracker torque τ [N·m] (clipped to the actuator).
     pub tracker_torque: f64,
-    /// Traction correction ν [N·m] (0 without a traction controller).
+    /// Traction correction ν [N·m] summed with τ (low-passed with
+    /// `controller.traction.smoothing`; 0 without a traction controller).
     pub nu: f64,
     /// Applied torque φ = τ + ν after the actuator limit [N·m] (as the model
     /// K̂ sees it; the plant's torque is K·u).
@@ -88,8 +97,10 @@ enum Tracker {
 #[derive(Debug, Clone)]
 enum TractionBlock {
     None,
+    /// The core controller, smoothing included.
     SlipVelocity(TractionController),
-    SlipRatio(SlipRatioController),
+    /// The baseline and, with smoothing, the core's low-pass on its ν.
+    SlipRatio(SlipRatioController, Option<Smoother>),
 }
 
 /// The controller stack of one wheel.
@@ -102,12 +113,6 @@ pub struct WheelController {
     min_rim_speed: f64,
     bound_damping: f64,
     bound_thesis: f64,
-    /// `controller.traction.smoothing` T_ν [s] (0 = ν as printed).
-    smoothing: f64,
-    /// Low-passed correction ν_f [N·m].
-    nu_smoothed: f64,
-    /// Last applied |φ| with a valid slip [N·m] (the missing-slip hold).
-    last_torque: f64,
 }
 
 fn prefixed(e: traction_core::ConfigError, prefix: &str) -> ScenarioError {
@@ -190,20 +195,31 @@ pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
                     enabled: true,
                     actuator,
                 })
+                .and_then(|cfg| cfg.with_smoothing(tr.smoothing))
                 .map_err(|e| prefixed(e, "controller.traction"))?,
             )),
-            TractionKind::SlipRatio => TractionBlock::SlipRatio(SlipRatioController::new(
-                slip_ratio::Config::new(slip_ratio::Params {
-                    wheel_radius: s.robot.wheel_radius,
-                    min_rim_speed: tr.min_rim_speed,
-                    lambda_target: tr.lambda_target,
-                    boundary_layer: tr.boundary_layer,
-                    eta: tr.eta,
-                    enabled: true,
-                    actuator,
-                })
-                .map_err(|e| prefixed(e, "controller.traction"))?,
-            )),
+            TractionKind::SlipRatio => TractionBlock::SlipRatio(
+                SlipRatioController::new(
+                    slip_ratio::Config::new(slip_ratio::Params {
+                        wheel_radius: s.robot.wheel_radius,
+                        min_rim_speed: tr.min_rim_speed,
+                        lambda_target: tr.lambda_target,
+                        boundary_layer: tr.boundary_layer,
+                        eta: tr.eta,
+                        enabled: true,
+                        actuator,
+                    })
+                    .map_err(|e| prefixed(e, "controller.traction"))?,
+                ),
+                if tr.smoothing > 0.0 {
+                    Some(
+                        Smoother::new(tr.smoothing)
+                            .map_err(|e| prefixed(e, "controller.traction"))?,
+                    )
+                } else {
+                    None
+                },
+            ),
         };
         Ok(WheelController {
             tracker,
@@ -213,50 +229,12 @@ pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
             min_rim_speed: tr.min_rim_speed,
             bound_damping,
             bound_thesis: thesis_neighbourhood_bound(tr.epsilon, tr.slip_inertia, bound_damping),
-            smoothing: tr.smoothing,
-            nu_smoothed: 0.0,
-            last_torque: 0.0,
         })
     };
     Ok([mk(0)?, mk(1)?])
 }
 
 impl WheelController {
-    /// Sum the (optionally smoothed) correction with τ and set the command in `out`.
-    ///
-    /// Without smoothing the traction block's own (ν, φ, u) are used unchanged.
-    /// With smoothing, ν_f = c·ν_f + (1 − c)·ν, c = exp(−dt/T_ν), φ = τ + ν_f
-    /// clipped at the actuator; while the slip is missing (`MISSING_SLIP`) |φ| is
-    /// held at most at its last valid value, as the core blocks do (losing the
-    /// estimate never raises the torque).
-    fn apply(&mut self, out: &mut ControlOutput, nu: f64, phi: f64, u: f64, tau: f64, dt: f64) {
-        if self.smoothing <= 0.0 {
-            out.nu = nu;
-            out.torque = phi;
-            out.voltage = u;
-            return;
-        }
-        let missing = out.flags & flags::MISSING_SLIP != 0;
-        if flags::dt_ok(dt) && nu.is_finite() {
-            let c = (-dt / self.smoothing).exp();
-            self.nu_smoothed = c * self.nu_smoothed + (1.0 - c) * nu;
-        }
-        let mut request = tau + self.nu_smoothed;
-        if missing {
-            request = request.clamp(-self.last_torque, self.last_torque);
-        }
-        let cmd = self.actuator.command(request);
-        if cmd.saturated {
-            out.flags |= flags::SATURATED;
-        }
-        if !missing && flags::dt_ok(dt) {
-            self.last_torque = cmd.torque.abs();
-        }
-        out.nu = self.nu_smoothed;
-        out.torque = cmd.torque;
-        out.voltage = cmd.voltage;
-    }
-
     /// One control step (`dt` \[s\] since the last one).
     pub fn step(&mut self, x: ControlInput, dt: f64) -> ControlOutput {
         let mut out = ControlOutput {
@@ -327,7 +305,7 @@ impl WheelController {
                 out.bound_thesis = self.bound_thesis;
                 Some((o.nu, o.torque, o.voltage))
             }
-            TractionBlock::SlipRatio(c) => {
+            TractionBlock::SlipRatio(c, smoother) => {
                 let o = c.step(
                     slip_ratio::Input {
                         omega: x.omega,
@@ -336,9 +314,24 @@ impl WheelController {
                     },
                     dt,
                 );
-                out.flags |= o.flags;
                 out.w = o.s;
-                Some((o.nu, o.torque, o.voltage))
+                match smoother {
+                    None => {
+                        out.flags |= o.flags;
+                        Some((o.nu, o.torque, o.voltage))
+                    }
+                    Some(sm) => {
+                        // The baseline's own φ = τ + ν is replaced by τ + ν_f: its
+                        // saturation flag is the smoothed command's.
+                        out.flags |= o.flags & !flags::SATURATED;
+                        let missing = o.flags & flags::MISSING_SLIP != 0;
+                        let f = sm.apply(tau, o.nu, !missing, dt, &self.actuator);
+                        if f.saturated {
+                            out.flags |= flags::SATURATED;
+                        }
+                        Some((f.nu, f.torque, f.voltage))
+                    }
+                }
             }
         };
         match corrected {
@@ -346,7 +339,11 @@ impl WheelController {
                 out.torque = tau;
                 out.voltage = own_voltage;
             }
-            Some((nu, phi, u)) => self.apply(&mut out, nu, phi, u, tau, dt),
+            Some((nu, phi, u)) => {
+                out.nu = nu;
+                out.torque = phi;
+                out.voltage = u;
+            }
         }
         out
     }
@@ -495,33 +492,45 @@ mod tests {
 
     #[test]
     fn missing_slip_with_smoothing_never_raises_the_torque() {
-        let s = Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).unwrap();
-        let mut c = build(&s).unwrap();
-        let mut x = ControlInput {
-            theta: 0.0,
-            omega: 2.0,
-            ground_speed: 0.0,
-            alpha: 2.0,
-            theta_ref: 5.0,
-            omega_ref: 7.0,
-            accel_ref: 0.0,
-        };
-        let mut last = ControlOutput::default();
-        for _ in 0..50 {
-            last = c[0].step(x, 0.01);
-        }
-        assert!(last.nu < 0.0 && last.torque > 0.0);
-        x.alpha = f64::NAN;
-        for k in 0..50 {
-            x.theta_ref += 0.07; // the tracker pushes harder and harder
-            let o = c[0].step(x, 0.01);
-            assert_ne!(o.flags & flags::MISSING_SLIP, 0);
-            assert!(
-                o.torque.abs() <= last.torque.abs() + 1e-12,
-                "step {k}: {}",
-                o.torque
-            );
-            assert!(o.voltage.is_finite());
+        // Both traction kinds run the core's low-pass and hold (Table 2's 0.1 s).
+        for kind in [TractionKind::SlipVelocity, TractionKind::SlipRatio] {
+            let mut s =
+                Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).unwrap();
+            s.controller.traction.kind = kind;
+            assert_eq!(s.controller.traction.smoothing, 0.1);
+            let mut c = build(&s).unwrap();
+            let mut x = ControlInput {
+                theta: 0.0,
+                omega: 2.0,
+                ground_speed: 0.0,
+                alpha: 2.0,
+                theta_ref: 5.0,
+                omega_ref: 7.0,
+                accel_ref: 0.0,
+            };
+            let mut last = ControlOutput::default();
+            for _ in 0..50 {
+                last = c[0].step(x, 0.01);
+            }
+            assert!(last.nu < 0.0 && last.torque > 0.0, "{kind:?}: {last:?}");
+            // The slip estimate is lost (α̂ and v̂ missing).
+            x.alpha = f64::NAN;
+            x.ground_speed = f64::NAN;
+            let mut nu = last.nu;
+            for k in 0..50 {
+                x.theta_ref += 0.07; // the tracker pushes harder and harder
+                let o = c[0].step(x, 0.01);
+                assert_ne!(o.flags & flags::MISSING_SLIP, 0);
+                assert!(
+                    o.torque.abs() <= last.torque.abs() + 1e-12,
+                    "{kind:?} step {k}: {}",
+                    o.torque
+                );
+                assert!(o.voltage.is_finite());
+                // ν_f keeps converging to the held ν: it does not jump.
+                assert!((o.nu - nu).abs() < 0.2 * last.nu.abs(), "{kind:?} step {k}");
+                nu = o.nu;
+            }
         }
     }
 
