@@ -57,6 +57,7 @@ test-python: setup
 	$(PY) -m pytest -q tests/python
 
 bench: setup
+	$(PY) -m pip install -q "filterpy>=1.4" "mujoco>=3,<4.1"
 	$(PY) -m traction.bench --out docs/benchmarks.md
 
 clean:
