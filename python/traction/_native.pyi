@@ -75,3 +75,16 @@ class Estimator:
         pitch: npt.NDArray[np.float64] | None = None,
     ) -> dict[str, npt.NDArray[np.float64]]:
         """Run the next samples; the columns of estimate_offline for them."""
+
+def lean_batch(
+    toml: str,
+    seeds: list[int],
+    epsilon: list[float] | None = None,
+    eta: list[float] | None = None,
+    duration: float | None = None,
+    engine: str = "lanes",
+    tire: str = "table",
+    sensing: str = "simulated",
+    steady_window: float = 2.0,
+) -> dict[str, npt.NDArray[np.float64]]:
+    """Many closed-loop runs returning only per-run summaries (crates/traction-sim/src/lean.rs)."""

@@ -8,21 +8,27 @@
 //! * the second filter variant and the detectors: only the variant the controller
 //!   uses (`estimator.filter.variant`) runs; the detector does not act on the loop;
 //! * the controllers' diagnostics (the neighbourhood bounds, λ̂), which do not act
-//!   on the loop either.
+//!   on the loop either (the bound's golden-section search was 75 % of the time of
+//!   `simulate` on the Table 2 rig).
 //!
-//! With [`TireEval::Exact`] and [`Sensing::Simulated`] every number of a run is
+//! With [`Engine::Reference`] and [`TireEval::Exact`] every number of a run is
 //! bit-identical to the same number computed from the record of
 //! [`crate::simulate`] for the same scenario and seed (tested below).
 //!
-//! Two options make it cheaper:
-//! * [`TireEval::Table`]: the Magic Formula μ(κ) = D·g(κ) is evaluated from a
-//!   table of g (piecewise cubic Hermite on |κ| ≤ [`MuTable::RANGE`], odd
-//!   extension, exact beyond) instead of two `atan` and one `sin` per wheel and
-//!   plant step. The force error is below 1e-9·N·D over the whole slip range
-//!   (tested below); the closed-loop summary moves by less than 1e-6 relative.
-//! * [`Sensing::Ideal`]: no accelerometer and no filter: the controller gets the
-//!   encoder angle (quantised, as always) and the *true* ω, v/r and α. This is
-//!   the model of the NumPy reference (`python/traction/bench_numpy.py`).
+//! The defaults make it cheaper, each within a tested tolerance:
+//! * [`TireEval::Table`]: μ(κ) = D·g(κ) from a table of g (piecewise cubic
+//!   Hermite with the exact derivative, |κ| ≤ [`MuTable::RANGE`], odd extension,
+//!   exact beyond) instead of two `atan` and one `sin` per wheel and plant step:
+//!   |Δμ| ≤ 1e-9·D over the whole slip range, i.e. a force error ≤ 1e-9·N·D;
+//! * [`Engine::Lanes`]: [`LANES`] runs stepped side by side (structure of arrays,
+//!   branch-free Karnopp and tether, reciprocals precomputed), which the compiler
+//!   vectorises and the processor overlaps;
+//! * together they move the closed-loop summary by less than 1e-6 (relative to
+//!   the scale of each number, tested below).
+//!
+//! [`Sensing::Ideal`] drops the accelerometer and the filter: the controller gets
+//! the encoder angle (quantised, as always) and the *true* ω, v/r and α. This is
+//! the model of the NumPy reference (`python/traction/bench_numpy.py`).
 use crate::plant::{Plant, WheelParams, WheelState};
 use crate::run::nominal_model;
 use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
@@ -45,6 +51,8 @@ use traction_core::tire::MagicFormula;
 const STICK_BAND_W: f64 = 1e-3;
 const STICK_BAND_V: f64 = 5e-5;
 const G: f64 = 9.80665;
+/// 1.5·2^52: adding it rounds a double below 2^51 to an integer.
+const MAGIC: f64 = 6_755_399_441_055_744.0;
 
 /// How the plant evaluates the Magic Formula.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -70,9 +78,24 @@ pub enum Sensing {
     Ideal,
 }
 
+/// How the plant is stepped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Engine {
+    /// One run at a time with the arithmetic of [`crate::plant::Plant::step`],
+    /// operation for operation (with [`TireEval::Exact`] bit-identical to
+    /// [`crate::simulate`]).
+    Reference,
+    /// [`LANES`] runs side by side, branch-free, with the reciprocals of σ, J, m
+    /// precomputed (default): the same equations, rounded differently.
+    #[default]
+    Lanes,
+}
+
 /// Options of a lean run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LeanOptions {
+    /// Plant stepping.
+    pub engine: Engine,
     /// Magic Formula evaluation.
     pub tire: TireEval,
     /// Sensors and estimator.
@@ -85,6 +108,7 @@ pub struct LeanOptions {
 impl Default for LeanOptions {
     fn default() -> Self {
         Self {
+            engine: Engine::Lanes,
             tire: TireEval::Table,
             sensing: Sensing::Simulated,
             steady_window: 2.0,
@@ -129,6 +153,7 @@ pub struct Summary {
 pub struct MuTable {
     curve: MagicFormula,
     inv_h: f64,
+    n: f64,
     coef: Vec<[f64; 4]>,
 }
 
@@ -171,6 +196,7 @@ impl MuTable {
         Ok(Self {
             curve,
             inv_h: 1.0 / h,
+            n: n as f64,
             coef,
         })
     }
@@ -179,18 +205,24 @@ impl MuTable {
     #[inline]
     pub fn g(&self, slip: f64) -> f64 {
         let x = slip.abs() * self.inv_h;
-        let i = x as usize; // x ≥ 0 (NaN → 0, caught below)
-        match self.coef.get(i) {
-            Some(c) if x.is_finite() => {
-                let t = x - i as f64;
-                let y = ((c[3] * t + c[2]) * t + c[1]) * t + c[0];
-                if slip < 0.0 {
-                    -y
-                } else {
-                    y
-                }
+        if x < self.n {
+            // floor(x) for 0 ≤ x < 2^31 without a float → integer conversion:
+            // x + 1.5·2^52 rounds x to the nearest integer, which sits in the low
+            // bits of the sum; one less if that rounded up.
+            let r = x + MAGIC;
+            let near = r - MAGIC;
+            let up = near > x;
+            let i = (r.to_bits() as u32).wrapping_sub(up as u32) as usize;
+            let t = x - if up { near - 1.0 } else { near };
+            let c = &self.coef[i];
+            let y = ((c[3] * t + c[2]) * t + c[1]) * t + c[0];
+            if slip < 0.0 {
+                -y
+            } else {
+                y
             }
-            _ => self.curve.mu(slip),
+        } else {
+            self.curve.mu(slip)
         }
     }
 
@@ -439,11 +471,13 @@ impl Accelerometer {
     }
 }
 
+#[derive(Clone)]
 enum Tracker {
     OutputFeedback(SpeedTracker, f64),
     SlidingMode(SlidingModeTracker),
 }
 
+#[derive(Clone)]
 enum Correction {
     None,
     SlipVelocity(TractionController),
@@ -451,6 +485,7 @@ enum Correction {
 }
 
 /// One wheel's controller stack of `crate::control` without its diagnostics.
+#[derive(Clone)]
 struct Controller {
     tracker: Tracker,
     correction: Correction,
@@ -517,31 +552,27 @@ fn controllers(s: &Scenario) -> Result<[Controller; 2], ScenarioError> {
         };
         let correction = match tr.kind {
             TractionKind::None => Correction::None,
-            TractionKind::SlipVelocity => {
-                Correction::SlipVelocity(TractionController::new(traction::Config::new(
-                    traction::Params {
-                        slip_inertia: tr.slip_inertia,
-                        decay_rate: tr.decay_rate,
-                        epsilon: tr.epsilon,
-                        eta: tr.eta,
-                        enabled: true,
-                        actuator,
-                    },
-                )?))
-            }
-            TractionKind::SlipRatio => {
-                Correction::SlipRatio(SlipRatioController::new(slip_ratio::Config::new(
-                    slip_ratio::Params {
-                        wheel_radius: s.robot.wheel_radius,
-                        min_rim_speed: tr.min_rim_speed,
-                        lambda_target: tr.lambda_target,
-                        boundary_layer: tr.boundary_layer,
-                        eta: tr.eta,
-                        enabled: true,
-                        actuator,
-                    },
-                )?))
-            }
+            TractionKind::SlipVelocity => Correction::SlipVelocity(TractionController::new(
+                traction::Config::new(traction::Params {
+                    slip_inertia: tr.slip_inertia,
+                    decay_rate: tr.decay_rate,
+                    epsilon: tr.epsilon,
+                    eta: tr.eta,
+                    enabled: true,
+                    actuator,
+                })?,
+            )),
+            TractionKind::SlipRatio => Correction::SlipRatio(SlipRatioController::new(
+                slip_ratio::Config::new(slip_ratio::Params {
+                    wheel_radius: s.robot.wheel_radius,
+                    min_rim_speed: tr.min_rim_speed,
+                    lambda_target: tr.lambda_target,
+                    boundary_layer: tr.boundary_layer,
+                    eta: tr.eta,
+                    enabled: true,
+                    actuator,
+                })?,
+            )),
         };
         Ok(Controller {
             tracker,
@@ -637,6 +668,16 @@ impl Controller {
     }
 }
 
+/// The truth a control sample sees (the plant state at the sample).
+#[derive(Clone, Copy)]
+struct Truth {
+    theta: [f64; 2],
+    omega: [f64; 2],
+    x: f64,
+    v: f64,
+    tether_force: f64,
+}
+
 /// Running statistics of a run.
 struct Acc {
     steady_from: f64,
@@ -667,8 +708,8 @@ impl Acc {
     }
 
     #[inline]
-    fn sample<T: TireCurve>(&mut self, t: f64, p: &LeanPlant<'_, T>, est: &[Feed; 2], u: [f64; 2]) {
-        let r = p.radius;
+    #[allow(clippy::needless_range_loop)]
+    fn sample(&mut self, t: f64, p: &Truth, r: f64, est: &[Feed; 2], u: [f64; 2]) {
         let s = &mut self.s;
         s.final_x = p.x;
         s.displacement = s.displacement.max(p.x);
@@ -683,7 +724,7 @@ impl Acc {
             self.force_sum += p.tether_force;
             for i in 0..2 {
                 self.alpha_sum[i] += est[i].alpha;
-                self.alpha_true_sum[i] += p.ws[i].omega - p.v / r;
+                self.alpha_true_sum[i] += p.omega[i] - p.v / r;
             }
         }
     }
@@ -702,86 +743,147 @@ impl Acc {
     }
 }
 
-/// Run one scenario with `seed` on the lean path; `table` is the μ table of the
-/// scenario's surface for [`TireEval::Table`] (built if `None`).
-///
-/// # Bad input
-/// An invalid scenario is refused before anything runs (see [`Scenario::validate`]).
-pub fn run(
-    s: &Scenario,
-    seed: u64,
-    opts: &LeanOptions,
-    table: Option<&MuTable>,
-) -> Result<Summary, ScenarioError> {
-    s.validate()?;
-    run_validated(s, seed, opts, table)
+/// Timing of a run: control period, plant sub-steps per control step, plant
+/// step, control samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Timing {
+    tc: f64,
+    sub: usize,
+    h: f64,
+    n_steps: usize,
 }
 
-fn run_validated(
-    s: &Scenario,
-    seed: u64,
-    opts: &LeanOptions,
-    table: Option<&MuTable>,
-) -> Result<Summary, ScenarioError> {
-    match opts.tire {
-        TireEval::Exact => closed_loop(s, seed, opts, &Exact),
-        TireEval::Table => match table {
-            Some(t) => closed_loop(s, seed, opts, t),
-            None => closed_loop(s, seed, opts, &MuTable::new(&s.magic_formula()?)?),
-        },
+impl Timing {
+    fn of(s: &Scenario) -> Self {
+        let tc = 1.0 / s.timing.control_rate;
+        let sub = (s.timing.plant_rate / s.timing.control_rate).round() as usize;
+        Self {
+            tc,
+            sub,
+            h: tc / sub as f64,
+            n_steps: (s.timing.duration / tc).round() as usize + 1,
+        }
+    }
+
+    fn key(&self) -> [u64; 4] {
+        [
+            self.tc.to_bits(),
+            self.sub as u64,
+            self.h.to_bits(),
+            self.n_steps as u64,
+        ]
     }
 }
 
-fn closed_loop<T: TireCurve>(
-    s: &Scenario,
-    seed: u64,
-    opts: &LeanOptions,
-    tire: &T,
-) -> Result<Summary, ScenarioError> {
-    // The draws of `crate::run::simulate`, in its order: bias, then the grips.
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut sensor = Accelerometer::new(s, &mut rng);
-    let spread = s.surface.peak_friction_spread;
-    let grip = [0, 1].map(|_| {
-        let n: f64 = StandardNormal.sample(&mut rng);
-        1.0 + spread * n.clamp(-3.0, 3.0)
-    });
-    let mut plant = LeanPlant::new(s, grip, tire)?;
-    let r = s.robot.wheel_radius;
-    let tc = 1.0 / s.timing.control_rate;
-    let sub = (s.timing.plant_rate / s.timing.control_rate).round() as usize;
-    let h = tc / sub as f64;
-    let n_steps = (s.timing.duration / tc).round() as usize + 1;
-    let cpr = s.sensors.encoder.counts_per_rev;
-    let q = 2.0 * std::f64::consts::PI / cpr;
-    let simulated = opts.sensing == Sensing::Simulated;
-    let model = nominal_model(s);
-    let noise = SpeedNoise {
-        angle_std: s
-            .estimator
-            .filter
-            .angle_noise
-            .unwrap_or(SpeedNoise::encoder(cpr).angle_std),
-        speed_std: s.estimator.filter.speed_noise,
-    };
-    let variant = s.estimator.filter.variant;
-    let mut filters: [SpeedFilter; 2] = [
-        s.estimator.filter(variant, model, noise, tc)?,
-        s.estimator.filter(variant, model, noise, tc)?,
-    ];
-    let mut accel = AccelConditioner::new(s.estimator.accel_config()?);
-    let mut ctrl = controllers(s)?;
-    let t_end = (n_steps - 1) as f64 * tc;
-    let mut acc = Acc::new(t_end - opts.steady_window + 1e-9, grip);
-    let counts = |theta: f64| (theta * cpr / (2.0 * std::f64::consts::PI)).floor();
-    let mut prev_counts = [0.0; 2];
-    let mut u_applied = [0.0; 2];
-    for k in 0..n_steps {
+/// What every run of one scenario shares: validated once, copied per run.
+#[derive(Clone)]
+struct Prepared {
+    timing: Timing,
+    filter: SpeedFilter,
+    accel: AccelConditioner,
+    ctrl: [Controller; 2],
+    mf: MagicFormula,
+    peak_slip: f64,
+}
+
+impl Prepared {
+    /// Everything but the random draws (`s` validated by the caller).
+    fn new(s: &Scenario) -> Result<Self, ScenarioError> {
+        let timing = Timing::of(s);
+        let cpr = s.sensors.encoder.counts_per_rev;
+        let model = nominal_model(s);
+        let noise = SpeedNoise {
+            angle_std: s
+                .estimator
+                .filter
+                .angle_noise
+                .unwrap_or(SpeedNoise::encoder(cpr).angle_std),
+            speed_std: s.estimator.filter.speed_noise,
+        };
+        let mf = s.magic_formula()?;
+        Ok(Self {
+            timing,
+            filter: s
+                .estimator
+                .filter(s.estimator.filter.variant, model, noise, timing.tc)?,
+            accel: AccelConditioner::new(s.estimator.accel_config()?),
+            ctrl: controllers(s)?,
+            peak_slip: mf.peak_slip(),
+            mf,
+        })
+    }
+}
+
+/// Everything of a run but the plant: random draws, sensors, the controller's
+/// filter, the controllers, the statistics.
+struct Loop<'s> {
+    s: &'s Scenario,
+    rng: ChaCha8Rng,
+    sensor: Accelerometer,
+    grip: [f64; 2],
+    filters: [SpeedFilter; 2],
+    accel: AccelConditioner,
+    ctrl: [Controller; 2],
+    acc: Acc,
+    timing: Timing,
+    cpr: f64,
+    q: f64,
+    simulated: bool,
+    prev_counts: [f64; 2],
+    u: [f64; 2],
+}
+
+impl<'s> Loop<'s> {
+    fn new(
+        s: &'s Scenario,
+        prep: &Prepared,
+        seed: u64,
+        opts: &LeanOptions,
+    ) -> Result<Self, ScenarioError> {
+        // The draws of `crate::run::simulate`, in its order: bias, then the grips.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let sensor = Accelerometer::new(s, &mut rng);
+        let spread = s.surface.peak_friction_spread;
+        let grip = [0, 1].map(|_| {
+            let n: f64 = StandardNormal.sample(&mut rng);
+            1.0 + spread * n.clamp(-3.0, 3.0)
+        });
+        let timing = prep.timing;
+        let cpr = s.sensors.encoder.counts_per_rev;
+        let t_end = (timing.n_steps - 1) as f64 * timing.tc;
+        Ok(Self {
+            s,
+            rng,
+            sensor,
+            grip,
+            filters: [prep.filter, prep.filter],
+            accel: prep.accel,
+            ctrl: prep.ctrl.clone(),
+            acc: Acc::new(t_end - opts.steady_window + 1e-9, grip),
+            timing,
+            cpr,
+            q: 2.0 * std::f64::consts::PI / cpr,
+            simulated: opts.sensing == Sensing::Simulated,
+            prev_counts: [0.0; 2],
+            u: [0.0; 2],
+        })
+    }
+
+    /// Control sample `k` (the body of `crate::run::simulate`'s loop up to the
+    /// zero-order hold): returns the voltages to hold over the next interval.
+    #[inline]
+    fn control(&mut self, k: usize, p: &Truth) -> [f64; 2] {
+        let tc = self.timing.tc;
+        let r = self.s.robot.wheel_radius;
         let t = k as f64 * tc;
-        let c = [counts(plant.ws[0].theta), counts(plant.ws[1].theta)];
-        let est: [Feed; 2] = if simulated {
-            let a_meas = sensor.sample(&mut rng);
-            let a = accel.step(
+        let cpr = self.cpr;
+        let c = p
+            .theta
+            .map(|th| (th * cpr / (2.0 * std::f64::consts::PI)).floor());
+        let q = self.q;
+        let est: [Feed; 2] = if self.simulated {
+            let a_meas = self.sensor.sample(&mut self.rng);
+            let a = self.accel.step(
                 AccelSample {
                     forward: a_meas,
                     pitch: f64::NAN,
@@ -798,12 +900,12 @@ fn closed_loop<T: TireCurve>(
                 let omega_meas = if k == 0 {
                     0.0
                 } else {
-                    (c[i] - prev_counts[i]) * q / tc
+                    (c[i] - self.prev_counts[i]) * q / tc
                 };
-                let w = filters[i].step(
+                let w = self.filters[i].step(
                     SpeedMeasurement {
                         omega: omega_meas,
-                        input: u_applied[i],
+                        input: self.u[i],
                     },
                     tc,
                 );
@@ -817,77 +919,662 @@ fn closed_loop<T: TireCurve>(
             }
             e
         } else {
-            let gs = plant.v / r;
+            let gs = p.v / r;
             [0, 1].map(|i| Feed {
                 theta: c[i] * q,
-                omega: plant.ws[i].omega,
+                omega: p.omega[i],
                 ground_speed: gs,
-                alpha: plant.ws[i].omega - gs,
+                alpha: p.omega[i] - gs,
             })
         };
-        prev_counts = c;
-        let reference = s.reference.at(t);
-        let u_cmd = [
-            ctrl[0].step(est[0], reference, tc),
-            ctrl[1].step(est[1], reference, tc),
+        self.prev_counts = c;
+        let reference = self.s.reference.at(t);
+        let u = [
+            self.ctrl[0].step(est[0], reference, tc),
+            self.ctrl[1].step(est[1], reference, tc),
         ];
-        acc.sample(t, &plant, &est, u_cmd);
-        u_applied = u_cmd;
-        if simulated {
-            for _ in 0..sub {
-                let spec = plant.specific_force();
-                let ws = 0.5 * (plant.ws[0].omega.abs() + plant.ws[1].omega.abs());
-                sensor.mount_step(spec, ws, h, &mut rng);
-                plant.step(u_applied, h);
-            }
-        } else {
-            for _ in 0..sub {
-                plant.step(u_applied, h);
-            }
-        }
+        self.acc.sample(t, p, r, &est, u);
+        self.u = u;
+        u
     }
-    Ok(acc.finish(r, (n_steps * sub) as u64))
+
+    /// One plant step of the accelerometer's foam mount (simulated sensing only).
+    #[inline]
+    fn mount(&mut self, specific_force: f64, omega: [f64; 2], h: f64) {
+        let ws = 0.5 * (omega[0].abs() + omega[1].abs());
+        self.sensor.mount_step(specific_force, ws, h, &mut self.rng);
+    }
+
+    fn finish(self) -> Summary {
+        let t = self.timing;
+        self.acc
+            .finish(self.s.robot.wheel_radius, (t.n_steps * t.sub) as u64)
+    }
 }
 
+/// Run one scenario with `seed` on the lean path; `table` is the μ table of the
+/// scenario's surface for [`TireEval::Table`] (built if `None`).
+///
+/// # Bad input
+/// An invalid scenario is refused before anything runs (see [`Scenario::validate`]).
+pub fn run(
+    s: &Scenario,
+    seed: u64,
+    opts: &LeanOptions,
+    table: Option<&MuTable>,
+) -> Result<Summary, ScenarioError> {
+    s.validate()?;
+    let prep = Prepared::new(s)?;
+    let own;
+    let table = match (opts.tire, table) {
+        (TireEval::Table, None) => {
+            own = MuTable::new(&prep.mf)?;
+            Some(&own)
+        }
+        (_, t) => t,
+    };
+    run_prepared(s, &prep, seed, opts, table)
+}
+
+fn run_prepared(
+    s: &Scenario,
+    prep: &Prepared,
+    seed: u64,
+    opts: &LeanOptions,
+    table: Option<&MuTable>,
+) -> Result<Summary, ScenarioError> {
+    match opts.engine {
+        Engine::Reference => match (opts.tire, table) {
+            (TireEval::Table, Some(t)) => reference_loop(s, prep, seed, opts, t),
+            _ => reference_loop(s, prep, seed, opts, &Exact),
+        },
+        Engine::Lanes => {
+            let out = match (opts.tire, table) {
+                (TireEval::Table, Some(t)) => lanes_loop::<MuTable, 1>(&[(s, prep, seed)], opts, t),
+                _ => lanes_loop::<Exact, 1>(&[(s, prep, seed)], opts, &Exact),
+            }?;
+            Ok(out[0])
+        }
+    }
+}
+
+/// The closed loop on [`LeanPlant`] (the arithmetic of `crate::plant`).
+fn reference_loop<T: TireCurve>(
+    s: &Scenario,
+    prep: &Prepared,
+    seed: u64,
+    opts: &LeanOptions,
+    tire: &T,
+) -> Result<Summary, ScenarioError> {
+    let mut lp = Loop::new(s, prep, seed, opts)?;
+    let mut plant = LeanPlant::new(s, lp.grip, tire)?;
+    let Timing {
+        sub, h, n_steps, ..
+    } = lp.timing;
+    for k in 0..n_steps {
+        let truth = Truth {
+            theta: [plant.ws[0].theta, plant.ws[1].theta],
+            omega: [plant.ws[0].omega, plant.ws[1].omega],
+            x: plant.x,
+            v: plant.v,
+            tether_force: plant.tether_force,
+        };
+        let u = lp.control(k, &truth);
+        for _ in 0..sub {
+            if lp.simulated {
+                let spec = plant.specific_force();
+                lp.mount(spec, [plant.ws[0].omega, plant.ws[1].omega], h);
+            }
+            plant.step(u, h);
+        }
+    }
+    Ok(lp.finish())
+}
+
+/// `a > b ? a : b` (one `maxsd`; the operands are never NaN here).
+#[inline(always)]
+fn max2(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `a < b ? a : b` (one `minsd`).
+#[inline(always)]
+fn min2(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// μ of a wheel in [`Lanes`]: tabulated (`D·g(κ)`) or exact.
+trait LaneTire {
+    fn mu(&self, mf: &MagicFormula, slip: f64) -> f64;
+}
+
+impl LaneTire for MuTable {
+    #[inline(always)]
+    fn mu(&self, mf: &MagicFormula, slip: f64) -> f64 {
+        mf.d * self.g(slip)
+    }
+}
+
+impl LaneTire for Exact {
+    #[inline(always)]
+    fn mu(&self, mf: &MagicFormula, slip: f64) -> f64 {
+        mf.mu(slip)
+    }
+}
+
+/// The parameters and initial state of one wheel for a grip draw (the formulas
+/// of `Plant::with_grip`; the preload's deflection by bisection on the lane's μ).
+struct WheelInit {
+    k: f64,
+    b: f64,
+    j: f64,
+    coulomb: f64,
+    stiction: f64,
+    normal: f64,
+    mf: MagicFormula,
+    deflection: f64,
+}
+
+fn wheel_init<T: LaneTire>(
+    s: &Scenario,
+    prep: &Prepared,
+    grip: [f64; 2],
+    tire: &T,
+) -> Result<[WheelInit; 2], ScenarioError> {
+    let m = &s.motor;
+    let mm = &s.mismatch;
+    let load = s.robot.mass * G * s.robot.drive_load_fraction / 2.0;
+    let base = prep.mf;
+    let wheel =
+        |k_rel: f64, f_rel: f64, n_rel: f64, d_rel: f64| -> Result<WheelInit, ScenarioError> {
+            let k = m.torque_per_volt * (1.0 + k_rel);
+            Ok(WheelInit {
+                k,
+                b: m.viscous + k * m.back_emf,
+                j: m.inertia,
+                coulomb: m.coulomb * (1.0 + f_rel) + s.terrain.wheel_coulomb_resistance,
+                stiction: m.stiction * (1.0 + f_rel) + s.terrain.wheel_static_resistance,
+                normal: load * (1.0 + n_rel),
+                mf: MagicFormula::new(base.b, base.c, base.d * (1.0 + d_rel), base.e)?,
+                deflection: 0.0,
+            })
+        };
+    let mut w = [
+        wheel(0.0, 0.0, 0.0, grip[0] - 1.0)?,
+        wheel(
+            mm.torque_per_volt,
+            mm.friction,
+            mm.normal_load,
+            (1.0 + mm.peak_friction) * grip[1] - 1.0,
+        )?,
+    ];
+    let preload = if s.tether.enabled {
+        Plant::tether_static(&s.tether.coefficients, 0.0)
+    } else {
+        0.0
+    };
+    let total = w[0].normal + w[1].normal;
+    let hi0 = if prep.peak_slip.is_finite() {
+        prep.peak_slip
+    } else {
+        10.0
+    };
+    for p in w.iter_mut() {
+        let mu = preload * p.normal / total / p.normal;
+        let kappa = if mu <= 0.0 {
+            0.0
+        } else if tire.mu(&p.mf, hi0) <= mu {
+            hi0
+        } else {
+            let (mut lo, mut hi) = (0.0, hi0);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if tire.mu(&p.mf, mid) < mu {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        p.deflection = kappa * s.surface.relaxation_length;
+    }
+    Ok(w)
+}
+
+/// `L` plants side by side (structure of arrays), stepped together so that the
+/// independent runs fill the processor's pipelines: branch-free Karnopp and
+/// tether, the reciprocals of σ, J, m and h precomputed, μ from the table (or
+/// exact). Lane `l` computes exactly what it would compute alone.
+struct Lanes<'t, T: LaneTire, const L: usize> {
+    tire: &'t T,
+    mf: [[MagicFormula; 2]; L],
+    // per wheel and lane
+    k: [[f64; L]; 2],
+    b: [[f64; L]; 2],
+    h_over_j: [[f64; L]; 2],
+    coulomb: [[f64; L]; 2],
+    stiction: [[f64; L]; 2],
+    normal: [[f64; L]; 2],
+    peak: [[f64; L]; 2],
+    theta: [[f64; L]; 2],
+    omega: [[f64; L]; 2],
+    deflection: [[f64; L]; 2],
+    // per lane
+    radius: [f64; L],
+    inv_sigma: [f64; L],
+    h_over_sigma: [f64; L],
+    damping: [f64; L],
+    floor: [f64; L],
+    res_static: [f64; L],
+    res_coulomb: [f64; L],
+    res_viscous: [f64; L],
+    h_over_m: [f64; L],
+    c0: [f64; L],
+    c1: [f64; L],
+    c2: [f64; L],
+    x_vertex: [f64; L],
+    tether_damping: [f64; L],
+    dig_rate: [f64; L],
+    max_sinkage: [f64; L],
+    inv_max_sinkage: [f64; L],
+    sinkage_grip: [f64; L],
+    wheelbase: [f64; L],
+    x: [f64; L],
+    v: [f64; L],
+    accel: [f64; L],
+    sinkage: [f64; L],
+    tether_force: [f64; L],
+}
+
+/// Karnopp stick/slip, branch-free (the same cases as [`karnopp`]; `h_over_inertia`
+/// premultiplied).
+#[inline(always)]
+fn karnopp_bf(
+    vel: f64,
+    drive: f64,
+    coulomb: f64,
+    stiction: f64,
+    h_over_inertia: f64,
+    band: f64,
+) -> f64 {
+    let in_band = vel.abs() < band;
+    let dir = if in_band { drive } else { vel };
+    let f = drive - coulomb * 1f64.copysign(dir);
+    let next = vel + f * h_over_inertia;
+    let weak = drive.abs() <= stiction;
+    if weak & (in_band | (next * vel < 0.0)) {
+        0.0
+    } else {
+        next
+    }
+}
+
+impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
+    fn new(scen: [&Scenario; L], wheels: &[[WheelInit; 2]; L], tire: &'t T, h: f64) -> Self {
+        let per_wheel = |f: &dyn Fn(&WheelInit) -> f64| {
+            [0, 1].map(|i| std::array::from_fn(|l| f(&wheels[l][i])))
+        };
+        let lane =
+            |f: &dyn Fn(&Scenario) -> f64| -> [f64; L] { std::array::from_fn(|l| f(scen[l])) };
+        let tether = |s: &Scenario, i: usize| {
+            if s.tether.enabled {
+                s.tether.coefficients[i]
+            } else {
+                0.0
+            }
+        };
+        let preload = lane(&|s| {
+            if s.tether.enabled {
+                Plant::tether_static(&s.tether.coefficients, 0.0)
+            } else {
+                0.0
+            }
+        });
+        Self {
+            tire,
+            mf: std::array::from_fn(|l| [wheels[l][0].mf, wheels[l][1].mf]),
+            k: per_wheel(&|p| p.k),
+            b: per_wheel(&|p| p.b),
+            h_over_j: per_wheel(&|p| h / p.j),
+            coulomb: per_wheel(&|p| p.coulomb),
+            stiction: per_wheel(&|p| p.stiction),
+            normal: per_wheel(&|p| p.normal),
+            peak: per_wheel(&|p| p.mf.d),
+            theta: [[0.0; L]; 2],
+            omega: [[0.0; L]; 2],
+            deflection: per_wheel(&|p| p.deflection),
+            radius: lane(&|s| s.robot.wheel_radius),
+            inv_sigma: lane(&|s| 1.0 / s.surface.relaxation_length),
+            h_over_sigma: lane(&|s| h / s.surface.relaxation_length),
+            damping: lane(&|s| s.surface.contact_damping),
+            floor: lane(&|s| s.surface.slip_floor),
+            res_static: lane(&|s| s.robot.rolling_static + s.terrain.static_resistance),
+            res_coulomb: lane(&|s| s.robot.rolling_coulomb + s.terrain.coulomb_resistance),
+            res_viscous: lane(&|s| s.robot.rolling_viscous),
+            h_over_m: lane(&|s| h / s.robot.mass),
+            c0: lane(&|s| tether(s, 0)),
+            c1: lane(&|s| tether(s, 1)),
+            c2: lane(&|s| tether(s, 2)),
+            x_vertex: lane(&|s| {
+                let [_, c1, c2] = s.tether.coefficients;
+                let vertex = -c1 / (2.0 * c2);
+                if s.tether.enabled && c2 < 0.0 && vertex > 0.0 {
+                    vertex
+                } else {
+                    f64::INFINITY
+                }
+            }),
+            tether_damping: lane(&|s| {
+                if s.tether.enabled {
+                    s.tether.damping
+                } else {
+                    0.0
+                }
+            }),
+            dig_rate: lane(&|s| {
+                if s.terrain.max_sinkage > 0.0 {
+                    s.terrain.dig_rate
+                } else {
+                    0.0
+                }
+            }),
+            max_sinkage: lane(&|s| s.terrain.max_sinkage),
+            inv_max_sinkage: lane(&|s| {
+                if s.terrain.max_sinkage > 0.0 {
+                    1.0 / s.terrain.max_sinkage
+                } else {
+                    0.0
+                }
+            }),
+            sinkage_grip: lane(&|s| s.terrain.sinkage_grip),
+            wheelbase: lane(&|s| s.robot.wheelbase),
+            x: [0.0; L],
+            v: [0.0; L],
+            accel: [0.0; L],
+            sinkage: [0.0; L],
+            tether_force: preload,
+        }
+    }
+
+    fn truth(&self, l: usize) -> Truth {
+        Truth {
+            theta: [self.theta[0][l], self.theta[1][l]],
+            omega: [self.omega[0][l], self.omega[1][l]],
+            x: self.x[l],
+            v: self.v[l],
+            tether_force: self.tether_force[l],
+        }
+    }
+
+    #[inline]
+    fn specific_force(&self, l: usize) -> f64 {
+        if self.sinkage[l] == 0.0 {
+            self.accel[l]
+        } else {
+            let pitch = -(self.sinkage[l] / self.wheelbase[l]).atan();
+            self.accel[l] + G * pitch.sin()
+        }
+    }
+
+    /// One plant step of every lane with voltages `u[l]`. Kept out of line (one
+    /// call per `LANES` plant steps) so that a profile shows it on its own.
+    #[inline(never)]
+    // Index loops over the lanes of several arrays at once: the shape the
+    // vectoriser wants.
+    #[allow(clippy::needless_range_loop)]
+    fn step(&mut self, u: &[[f64; 2]; L], h: f64) {
+        let inv_h = 1.0 / h;
+        let mut grip = [0.0; L];
+        for l in 0..L {
+            grip[l] = 1.0 + self.sinkage_grip[l] * (self.sinkage[l] * self.inv_max_sinkage[l]);
+        }
+        let mut force = [[0.0; L]; 2];
+        for i in 0..2 {
+            let mut mu = [0.0; L];
+            for l in 0..L {
+                mu[l] = self
+                    .tire
+                    .mu(&self.mf[l][i], self.deflection[i][l] * self.inv_sigma[l]);
+            }
+            for l in 0..L {
+                let rw = self.radius[l] * self.omega[i][l];
+                let vn = max2(max2(self.v[l].abs(), rw.abs()), self.floor[l]);
+                let rate = (rw - self.v[l]) - vn * (self.deflection[i][l] * self.inv_sigma[l]);
+                let ng = self.normal[i][l] * grip[l];
+                let limit = ng * self.peak[i][l];
+                let f = min2(max2(ng * mu[l] + self.damping[l] * rate, -limit), limit);
+                force[i][l] = f;
+                let drive =
+                    self.k[i][l] * u[l][i] - self.b[i][l] * self.omega[i][l] - self.radius[l] * f;
+                self.omega[i][l] = karnopp_bf(
+                    self.omega[i][l],
+                    drive,
+                    self.coulomb[i][l],
+                    self.stiction[i][l],
+                    self.h_over_j[i][l],
+                    STICK_BAND_W,
+                );
+            }
+        }
+        for l in 0..L {
+            let x = self.x[l];
+            let xc = min2(x, self.x_vertex[l]);
+            let fs = max2(self.c0[l] + self.c1[l] * xc + self.c2[l] * xc * xc, 0.0);
+            let pull = max2(fs + self.tether_damping[l] * self.v[l], 0.0);
+            let tether = if fs > 0.0 { pull } else { 0.0 };
+            self.tether_force[l] = tether;
+            let net = force[0][l] + force[1][l] - tether - self.res_viscous[l] * self.v[l];
+            let v_new = karnopp_bf(
+                self.v[l],
+                net,
+                self.res_coulomb[l],
+                self.res_static[l],
+                self.h_over_m[l],
+                STICK_BAND_V,
+            );
+            self.accel[l] = (v_new - self.v[l]) * inv_h;
+            self.v[l] = v_new;
+            self.x[l] = x + h * v_new;
+        }
+        let mut slip_speed = [0.0f64; L];
+        for i in 0..2 {
+            for l in 0..L {
+                let om = self.omega[i][l];
+                self.theta[i][l] += h * om;
+                let rw = self.radius[l] * om;
+                let vs = rw - self.v[l];
+                let vn = max2(max2(self.v[l].abs(), rw.abs()), self.floor[l]);
+                self.deflection[i][l] =
+                    (self.deflection[i][l] + h * vs) / (1.0 + self.h_over_sigma[l] * vn);
+                slip_speed[l] = max2(slip_speed[l], vs.abs());
+            }
+        }
+        for l in 0..L {
+            let dz = self.dig_rate[l]
+                * slip_speed[l]
+                * (1.0 - self.sinkage[l] * self.inv_max_sinkage[l]);
+            self.sinkage[l] = min2(self.sinkage[l] + h * max2(dz, 0.0), self.max_sinkage[l]);
+        }
+    }
+}
+
+/// `L` runs of the same timing in lock step on [`Lanes`].
+fn lanes_loop<T: LaneTire, const L: usize>(
+    jobs: &[(&Scenario, &Prepared, u64); L],
+    opts: &LeanOptions,
+    tire: &T,
+) -> Result<[Summary; L], ScenarioError> {
+    let mut loops = Vec::with_capacity(L);
+    let mut wheels = Vec::with_capacity(L);
+    for (s, prep, seed) in jobs.iter() {
+        let lp = Loop::new(s, prep, *seed, opts)?;
+        wheels.push(wheel_init(s, prep, lp.grip, tire)?);
+        loops.push(lp);
+    }
+    let timing = loops[0].timing;
+    if loops.iter().any(|lp| lp.timing != timing) {
+        return Err(ScenarioError {
+            field: "timing".into(),
+            message: "runs stepped together need the same timing".into(),
+        });
+    }
+    let wheels: [[WheelInit; 2]; L] = match wheels.try_into() {
+        Ok(w) => w,
+        Err(_) => unreachable!("one entry per lane"),
+    };
+    let mut lanes = Lanes::<T, L>::new(std::array::from_fn(|l| jobs[l].0), &wheels, tire, timing.h);
+    let simulated = opts.sensing == Sensing::Simulated;
+    let mut u = [[0.0; 2]; L];
+    for k in 0..timing.n_steps {
+        for (l, lp) in loops.iter_mut().enumerate() {
+            u[l] = lp.control(k, &lanes.truth(l));
+        }
+        for _ in 0..timing.sub {
+            if simulated {
+                for (l, lp) in loops.iter_mut().enumerate() {
+                    let spec = lanes.specific_force(l);
+                    lp.mount(spec, [lanes.omega[0][l], lanes.omega[1][l]], timing.h);
+                }
+            }
+            lanes.step(&u, timing.h);
+        }
+    }
+    let mut out = [Summary::default(); L];
+    for (o, lp) in out.iter_mut().zip(loops) {
+        *o = lp.finish();
+    }
+    Ok(out)
+}
+
+/// Runs stepped together by [`run_batch`] with [`Engine::Lanes`].
+pub const LANES: usize = 8;
+
+type GroupResult = Result<[Summary; LANES], ScenarioError>;
+
 /// Run every (scenario, seed) job on the lean path in parallel on all cores;
-/// results keep the job order. The μ tables are built once per distinct surface
-/// shape (B, C, E).
+/// results keep the job order. Each distinct scenario (compared with the previous
+/// job's) is validated and prepared once, its μ table built once per surface
+/// shape (B, C, E); with [`Engine::Lanes`] runs of the same timing and surface
+/// are stepped [`LANES`] at a time (a short group is padded with copies of its
+/// last run).
 pub fn run_batch(
     jobs: &[(Scenario, u64)],
     opts: &LeanOptions,
 ) -> Vec<Result<Summary, ScenarioError>> {
+    // Distinct scenarios, in order (a job equal to the previous one shares it).
+    let mut proto: Vec<usize> = Vec::with_capacity(jobs.len());
+    let mut distinct: Vec<usize> = Vec::new();
+    for (j, (s, _)) in jobs.iter().enumerate() {
+        match distinct.last() {
+            Some(&d) if jobs[d].0 == *s => {}
+            _ => distinct.push(j),
+        }
+        proto.push(distinct.len() - 1);
+    }
+    let prepared: Vec<Result<Prepared, ScenarioError>> = distinct
+        .par_iter()
+        .map(|&j| {
+            let s = &jobs[j].0;
+            s.validate()?;
+            Prepared::new(s)
+        })
+        .collect();
     let mut tables: HashMap<[u64; 3], Arc<MuTable>> = HashMap::new();
     if opts.tire == TireEval::Table {
-        for (s, _) in jobs {
-            if let Ok(mf) = s.magic_formula() {
-                let key = MuTable::key(&mf);
-                if let std::collections::hash_map::Entry::Vacant(e) = tables.entry(key) {
-                    if let Ok(t) = MuTable::new(&mf) {
-                        e.insert(Arc::new(t));
-                    }
+        for p in prepared.iter().flatten() {
+            if let std::collections::hash_map::Entry::Vacant(e) = tables.entry(MuTable::key(&p.mf))
+            {
+                if let Ok(t) = MuTable::new(&p.mf) {
+                    e.insert(Arc::new(t));
                 }
             }
         }
     }
-    jobs.par_iter()
-        .map(|(s, seed)| {
-            s.validate()?;
-            let table = s
-                .magic_formula()
-                .ok()
-                .and_then(|mf| tables.get(&MuTable::key(&mf)));
-            run_validated(s, *seed, opts, table.map(|t| t.as_ref()))
+    let table_of =
+        |p: &Prepared| -> Option<&MuTable> { tables.get(&MuTable::key(&p.mf)).map(|t| t.as_ref()) };
+    let mut out: Vec<Result<Summary, ScenarioError>> = proto
+        .iter()
+        .map(|&p| match &prepared[p] {
+            Ok(_) => Ok(Summary::default()),
+            Err(e) => Err(e.clone()),
         })
-        .collect()
+        .collect();
+    let prep_of = |j: usize| prepared[proto[j]].as_ref().ok();
+    match opts.engine {
+        Engine::Reference => {
+            let done: Vec<(usize, Result<Summary, ScenarioError>)> = (0..jobs.len())
+                .into_par_iter()
+                .filter_map(|j| {
+                    let p = prep_of(j)?;
+                    let (s, seed) = &jobs[j];
+                    Some((j, run_prepared(s, p, *seed, opts, table_of(p))))
+                })
+                .collect();
+            for (j, r) in done {
+                out[j] = r;
+            }
+        }
+        Engine::Lanes => {
+            // Groups of LANES valid jobs of the same timing and surface shape.
+            let mut by_key: HashMap<([u64; 4], [u64; 3]), Vec<usize>> = HashMap::new();
+            let mut order = Vec::new();
+            for j in 0..jobs.len() {
+                if let Some(p) = prep_of(j) {
+                    let key = (p.timing.key(), MuTable::key(&p.mf));
+                    by_key
+                        .entry(key)
+                        .or_insert_with(|| {
+                            order.push(key);
+                            Vec::new()
+                        })
+                        .push(j);
+                }
+            }
+            let groups: Vec<&[usize]> =
+                order.iter().flat_map(|k| by_key[k].chunks(LANES)).collect();
+            let done: Vec<(&[usize], GroupResult)> = groups
+                .into_par_iter()
+                .map(|g| {
+                    let pick = |l: usize| g[l.min(g.len() - 1)];
+                    let lane_jobs: [(&Scenario, &Prepared, u64); LANES] =
+                        std::array::from_fn(|l| {
+                            let j = pick(l);
+                            (&jobs[j].0, prep_of(j).expect("valid job"), jobs[j].1)
+                        });
+                    let r = match (opts.tire, table_of(lane_jobs[0].1)) {
+                        (TireEval::Table, Some(t)) => {
+                            lanes_loop::<MuTable, LANES>(&lane_jobs, opts, t)
+                        }
+                        _ => lanes_loop::<Exact, LANES>(&lane_jobs, opts, &Exact),
+                    };
+                    (g, r)
+                })
+                .collect();
+            for (g, r) in done {
+                for (l, &j) in g.iter().enumerate() {
+                    out[j] = match &r {
+                        Ok(s) => Ok(s[l]),
+                        Err(e) => Err(e.clone()),
+                    };
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The [`Summary`] of a record of [`crate::simulate`] (the reference the lean
 /// path is tested against; the same sums in the same order).
-pub fn summarize_record(
-    s: &Scenario,
-    rec: &crate::Record,
-    steady_window: f64,
-) -> Option<Summary> {
+pub fn summarize_record(s: &Scenario, rec: &crate::Record, steady_window: f64) -> Option<Summary> {
     let col = |n: &str| rec.get(n);
     let t = col("time")?;
     let x = col("truth.x")?;
@@ -939,8 +1626,8 @@ mod tests {
         let mut ratio = table2();
         ratio.timing.duration = 4.0;
         ratio.controller.traction.kind = TractionKind::SlipRatio;
-        let mut modified = Scenario::from_toml(include_str!("../../../scenarios/carpet.toml"))
-            .unwrap();
+        let mut modified =
+            Scenario::from_toml(include_str!("../../../scenarios/carpet.toml")).unwrap();
         modified.estimator.filter.variant = crate::estimator::Variant::Modified;
         vec![
             ("table2", table2()),
@@ -961,6 +1648,7 @@ mod tests {
     #[test]
     fn exact_lean_run_equals_the_full_record() {
         let opts = LeanOptions {
+            engine: Engine::Reference,
             tire: TireEval::Exact,
             ..LeanOptions::default()
         };
@@ -978,9 +1666,10 @@ mod tests {
     }
 
     /// The bound of the tabulated Magic Formula: |μ_table − μ| ≤ 1e-9·D for every
-    /// slip (measured ≤ 2e-11·D on these curves at 2048 intervals), i.e. a force
-    /// error ≤ 1e-9·N·D (1.2e-8 N on the Table 2 rig).
-    pub const TABLE_BOUND: f64 = 1e-8;
+    /// slip (measured 4.2e-11·D on the carpet and Table 2 curves, 1e-11·D on sand,
+    /// ≤ 2e-10·D on the others below), i.e. a force error ≤ 1e-9·N·D (1.2e-8 N on
+    /// the Table 2 rig).
+    pub const TABLE_BOUND: f64 = 1e-9;
 
     #[test]
     fn table_bounds_the_force_error_over_the_slip_range() {
@@ -991,6 +1680,7 @@ mod tests {
             (10.0, 1.9, 1.0, 0.97), // sharp peak, E near 1
             (2.0, 1.1, 1.0, -3.0),  // E < 0
             (30.0, 1.6, 1.2, 0.5),  // stiff
+            (100.0, 1.5, 1.0, 0.0), // the stiffest allowed B
         ];
         for (b, c, d, e) in curves {
             let mf = MagicFormula::new(b, c, d, e).unwrap();
@@ -1002,7 +1692,10 @@ mod tests {
                 let err = (d * t.g(slip) - mf.mu(slip)).abs();
                 worst = worst.max(err);
             }
-            eprintln!("B={b} C={c} D={d} E={e}: max |Δμ| = {worst:.2e} ({:.2e}·D)", worst / d);
+            eprintln!(
+                "B={b} C={c} D={d} E={e}: max |Δμ| = {worst:.2e} ({:.2e}·D)",
+                worst / d
+            );
             assert!(worst <= TABLE_BOUND * d, "B={b} C={c} E={e}: {worst}");
             assert_eq!(t.g(0.0), 0.0);
             assert!(t.g(f64::NAN).is_nan());
@@ -1011,8 +1704,11 @@ mod tests {
     }
 
     #[test]
-    fn table_changes_the_closed_loop_summary_by_less_than_1e6() {
+    fn fast_path_changes_the_closed_loop_summary_by_less_than_1e6() {
+        // Reference arithmetic and exact μ (= simulate) against the default: lanes,
+        // reciprocals, tabulated μ.
         let exact = LeanOptions {
+            engine: Engine::Reference,
             tire: TireEval::Exact,
             ..LeanOptions::default()
         };
@@ -1029,15 +1725,65 @@ mod tests {
                     ("max_v_over_r", a.max_v_over_r, b.max_v_over_r, 1.0),
                     ("alpha_ss right", a.alpha_ss[0], b.alpha_ss[0], 1.0),
                     ("alpha_ss left", a.alpha_ss[1], b.alpha_ss[1], 1.0),
-                    ("alpha_ss_true right", a.alpha_ss_true[0], b.alpha_ss_true[0], 1.0),
-                    ("alpha_ss_true left", a.alpha_ss_true[1], b.alpha_ss_true[1], 1.0),
+                    (
+                        "alpha_ss_true right",
+                        a.alpha_ss_true[0],
+                        b.alpha_ss_true[0],
+                        1.0,
+                    ),
+                    (
+                        "alpha_ss_true left",
+                        a.alpha_ss_true[1],
+                        b.alpha_ss_true[1],
+                        1.0,
+                    ),
                 ];
                 for (what, x, y, scale) in pairs {
                     let rel = (x - y).abs() / scale;
-                    assert!(rel < 1e-6, "{name} seed {seed} {what}: {x} vs {y} ({rel:.1e})");
+                    assert!(
+                        rel < 1e-6,
+                        "{name} seed {seed} {what}: {x} vs {y} ({rel:.1e})"
+                    );
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_lane_computes_what_it_computes_alone() {
+        let mut s = table2();
+        s.timing.duration = 2.5;
+        let mut other = s.clone();
+        other.controller.traction.epsilon = 2.0;
+        other.surface.d = Some(0.6);
+        // 11 jobs: one full group of 8 and a padded group of 3.
+        let jobs: Vec<(Scenario, u64)> = (0..11)
+            .map(|j| (if j % 3 == 0 { other.clone() } else { s.clone() }, j as u64))
+            .collect();
+        for tire in [TireEval::Table, TireEval::Exact] {
+            let opts = LeanOptions {
+                tire,
+                ..LeanOptions::default()
+            };
+            let batch = run_batch(&jobs, &opts);
+            for (j, (sj, seed)) in jobs.iter().enumerate() {
+                let alone = run(sj, *seed, &opts, None).unwrap();
+                assert_eq!(batch[j].as_ref().unwrap(), &alone, "job {j}, {tire:?}");
+            }
+        }
+        // Reference engine with the table: the same as the lanes up to rounding.
+        let r = LeanOptions {
+            engine: Engine::Reference,
+            ..LeanOptions::default()
+        };
+        let a = run(&s, 1, &r, None).unwrap();
+        let b = run(&s, 1, &LeanOptions::default(), None).unwrap();
+        assert!(
+            (a.final_x - b.final_x).abs() < 1e-9,
+            "{} {}",
+            a.final_x,
+            b.final_x
+        );
     }
 
     #[test]
@@ -1050,7 +1796,10 @@ mod tests {
         let out = run_batch(&jobs, &opts);
         assert_eq!(out.len(), 3);
         assert_eq!(out[0].as_ref().unwrap(), &run(&s, 1, &opts, None).unwrap());
-        assert_eq!(out[1].as_ref().unwrap_err().field, "controller.traction.eta");
+        assert_eq!(
+            out[1].as_ref().unwrap_err().field,
+            "controller.traction.eta"
+        );
         assert_eq!(out[2].as_ref().unwrap(), &run(&s, 2, &opts, None).unwrap());
     }
 

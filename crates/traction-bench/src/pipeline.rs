@@ -1,0 +1,165 @@
+//! The per-wheel pipeline on realistic inputs.
+//!
+//! [`record`] closes the loop on the simulated Table 2 rig
+//! (`scenarios/table2.toml`, nominal grip): the plant (`traction_sim::plant`) at
+//! 1 kHz, one [`Pipeline`] per wheel at 100 Hz with every block on (augmented
+//! speed filter, accelerometer path, detector, sliding-mode tracker, traction
+//! controller with smoothing), the encoder counts quantised, the accelerometer
+//! sample with a deterministic noise of 0.05 m/s² and 0.03 m/s² resolution. The
+//! inputs each pipeline saw are recorded; [`replay`] runs fresh pipelines over
+//! them, which reproduces the closed loop exactly (the pipeline is
+//! deterministic), so its cost is the pipeline's alone.
+use traction_core::pipeline::{
+    Pipeline, PipelineConfig, PipelineInput, Position, SmcSettings, TractionSettings,
+};
+use traction_sim::plant::Plant;
+use traction_sim::Scenario;
+
+/// The pipeline configuration of the Table 2 rig (right wheel's model for both).
+pub fn config(s: &Scenario) -> PipelineConfig {
+    let d = PipelineConfig::default();
+    let sm = &s.controller.sliding_mode;
+    let tr = &s.controller.traction;
+    let mut c = PipelineConfig {
+        smc: SmcSettings {
+            k0: sm.k0,
+            k1: sm.k1,
+            epsilon: sm.epsilon,
+            beta_factor: sm.beta_factor,
+            inertia_uncertainty: sm.inertia_uncertainty,
+            damping_uncertainty: sm.damping_uncertainty,
+            disturbance_bound: sm.disturbance_bound,
+            discrete_layer: sm.discrete_layer,
+        },
+        traction: TractionSettings {
+            enabled: true,
+            slip_inertia: tr.slip_inertia,
+            decay_rate: tr.decay_rate,
+            epsilon: tr.epsilon,
+            eta: tr.eta,
+            ..d.traction
+        },
+        ..d
+    };
+    c.wheel_radius = s.robot.wheel_radius;
+    c.encoder.counts_per_rev = s.sensors.encoder.counts_per_rev;
+    c
+}
+
+/// The Table 2 rig.
+pub fn scenario() -> Scenario {
+    Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).expect("table2.toml")
+}
+
+/// Deterministic noise in [−1, 1) (a 64-bit LCG).
+struct Noise(u64);
+
+impl Noise {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+/// `steps` control steps of the closed loop; the inputs of both pipelines.
+pub fn record(steps: usize) -> Vec<[PipelineInput; 2]> {
+    let s = scenario();
+    let cfg = config(&s);
+    let mut p = [
+        Pipeline::new(cfg).expect("valid config"),
+        Pipeline::new(cfg).expect("valid config"),
+    ];
+    let mut plant = Plant::new(&s).expect("valid scenario");
+    let tc = 1.0 / s.timing.control_rate;
+    let sub = (s.timing.plant_rate / s.timing.control_rate).round() as usize;
+    let h = tc / sub as f64;
+    let cpr = s.sensors.encoder.counts_per_rev;
+    let mut noise = Noise(7);
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let t = k as f64 * tc;
+        let (th_r, om_r, ac_r) = s.reference.at(t);
+        let a = plant.accel + 0.05 * noise.next();
+        let a = (a / 0.03).round() * 0.03;
+        let inputs = [0, 1].map(|i| PipelineInput {
+            position: Position::Counts(
+                (plant.ws[i].theta * cpr / (2.0 * std::f64::consts::PI)).floor() as i64,
+            ),
+            accel: a,
+            pitch: f64::NAN,
+            applied_voltage: f64::NAN,
+            theta_ref: th_r,
+            omega_ref: om_r,
+            accel_ref: ac_r,
+        });
+        let u = [0, 1].map(|i| p[i].step(inputs[i], tc).voltage);
+        out.push(inputs);
+        for _ in 0..sub {
+            plant.step(u, h);
+        }
+    }
+    out
+}
+
+/// Fresh pipelines over `inputs`; returns a checksum of the outputs (so that
+/// nothing is optimised away). Kept out of line: `valgrind --tool=callgrind
+/// --toggle-collect='*replay*'` counts exactly this.
+#[inline(never)]
+pub fn replay(inputs: &[[PipelineInput; 2]], dt: f64) -> f64 {
+    let cfg = config(&scenario_cached());
+    let mut p = [
+        Pipeline::new(cfg).expect("valid config"),
+        Pipeline::new(cfg).expect("valid config"),
+    ];
+    replay_on(&mut p, inputs, dt)
+}
+
+/// [`replay`] on given pipelines (the loop alone).
+#[inline(never)]
+pub fn replay_on(p: &mut [Pipeline; 2], inputs: &[[PipelineInput; 2]], dt: f64) -> f64 {
+    let mut sum = 0.0;
+    for x in inputs {
+        let a = p[0].step(x[0], dt);
+        let b = p[1].step(x[1], dt);
+        sum += a.voltage + b.voltage + a.alpha + b.alpha;
+    }
+    sum
+}
+
+fn scenario_cached() -> Scenario {
+    use std::sync::OnceLock;
+    static S: OnceLock<Scenario> = OnceLock::new();
+    S.get_or_init(scenario).clone()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use traction_core::detect::TractionState;
+
+    #[test]
+    fn replay_reproduces_the_closed_loop_and_visits_every_state() {
+        let inputs = record(1000);
+        let s = scenario();
+        let cfg = config(&s);
+        let mut p = [Pipeline::new(cfg).unwrap(), Pipeline::new(cfg).unwrap()];
+        let mut states = std::collections::HashSet::new();
+        let mut max_nu: f64 = 0.0;
+        for x in &inputs {
+            let o = p[0].step(x[0], 0.01);
+            p[1].step(x[1], 0.01);
+            states.insert(o.state as u8);
+            max_nu = max_nu.max(o.traction_torque.abs());
+            assert!(o.voltage.is_finite() && o.voltage.abs() <= 12.0);
+        }
+        // The run goes through grip, traction loss and pure slip, and the
+        // traction controller acts: every block does real work.
+        assert!(states.contains(&(TractionState::Grip as u8)), "{states:?}");
+        assert!(states.len() >= 3, "{states:?}");
+        assert!(max_nu > 0.05, "ν = {max_nu}");
+        assert_eq!(replay(&inputs, 0.01), replay(&inputs, 0.01));
+    }
+}
