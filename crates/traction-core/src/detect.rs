@@ -15,7 +15,7 @@
 //! [`MISSING_SLIP`]. `dt <= 0`: held, [`BAD_DT`].
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, MISSING_SLIP};
-use crate::math::fabs;
+use crate::math::{fabs, DtMemo};
 use crate::Real;
 
 /// Detector state (stable integer codes for logs and the C ABI).
@@ -157,6 +157,8 @@ pub struct TractionDetector {
     time_in_state: Real,
     cond_time: Real,
     rate: Real,
+    /// The α̇ low-pass coefficient, by step size.
+    rate_coeff: DtMemo<Real>,
 }
 
 impl TractionDetector {
@@ -168,6 +170,7 @@ impl TractionDetector {
             time_in_state: 0.0,
             cond_time: 0.0,
             rate: 0.0,
+            rate_coeff: DtMemo::new(0.0),
         }
     }
 
@@ -182,18 +185,26 @@ impl TractionDetector {
     }
 
     /// One step.
+    #[inline]
     pub fn step(&mut self, x: DetectorInput, dt: Real) -> DetectorOutput {
         if !dt_ok(dt) {
             return self.output(false, BAD_DT);
         }
+        self.update(x, dt)
+    }
+
+    /// [`Self::step`] for a `dt` the caller has checked (finite, > 0).
+    #[inline(always)]
+    pub(crate) fn update(&mut self, x: DetectorInput, dt: Real) -> DetectorOutput {
         if !(x.alpha.is_finite() && x.alpha_dot.is_finite() && x.ground_speed.is_finite()) {
             return self.output(false, MISSING_SLIP);
         }
-        let c = self.cfg;
+        let c = &self.cfg;
         self.time_in_state += dt;
         self.rate = if c.rate_time_constant > 0.0 {
-            self.rate
-                + (1.0 - crate::math::exp(-dt / c.rate_time_constant)) * (x.alpha_dot - self.rate)
+            let tc = c.rate_time_constant;
+            let k = self.rate_coeff.get(dt, |t| 1.0 - crate::math::exp(-t / tc));
+            self.rate + k * (x.alpha_dot - self.rate)
         } else {
             x.alpha_dot
         };

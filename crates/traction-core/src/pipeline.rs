@@ -814,11 +814,16 @@ impl Pipeline {
             out.flags = flags::BAD_DT;
             return out;
         }
-        let cfg = self.cfg;
+        let (voltage_source, accel_limit, wheel_radius) = (
+            self.cfg.voltage_source,
+            self.cfg.accel_limit,
+            self.cfg.wheel_radius,
+        );
+        let (k, limit) = (self.cfg.motor.torque_per_volt, self.cfg.motor.voltage_limit);
         let (theta, omega_meas, mut fl) = self.position(input.position, dt);
 
         // 2. The voltage over the interval that ends now (zero-order hold).
-        let u = match cfg.voltage_source {
+        let u = match voltage_source {
             VoltageSource::OwnCommand => self.last_voltage,
             VoltageSource::Measured => {
                 if input.applied_voltage.is_finite() {
@@ -830,26 +835,27 @@ impl Pipeline {
             }
         };
         // 3–5. Estimation.
-        let w = self.filter.step(
+        let w = self.filter.update(
             SpeedMeasurement {
                 omega: omega_meas,
                 input: u,
             },
             dt,
         );
-        let forward = if fabs(input.accel) <= cfg.accel_limit {
+        let forward = if fabs(input.accel) <= accel_limit {
             input.accel
         } else {
             Real::NAN // NaN, ±inf or implausible: missing (MISSING_ACCEL from the block)
         };
-        let a = self.accel.step(
+        let a = self.accel.update(
             AccelSample {
                 forward,
                 pitch: input.pitch,
             },
+            Real::NAN,
             dt,
         );
-        let slip = combine(&w, &a, cfg.wheel_radius);
+        let slip = combine(&w, &a, wheel_radius);
         fl |= slip.flags;
         // 6. Detector: v̂ is unknown while the accelerometer calibrates.
         let det_in = if a.flags & flags::CALIBRATING != 0 {
@@ -865,13 +871,12 @@ impl Pipeline {
                 ground_speed: slip.ground_speed,
             }
         };
-        let det = self.detector.step(det_in, dt);
+        let det = self.detector.update(det_in, dt);
         fl |= det.flags;
         // 7. Tracker torque τ.
-        let k = cfg.motor.torque_per_volt;
         let tau = match &mut self.tracker {
             Tracker::SlidingMode(t) => {
-                let o = t.step(
+                let r = t.update(
                     smc::Input {
                         theta,
                         omega: slip.omega,
@@ -880,9 +885,21 @@ impl Pipeline {
                         accel_ref: input.accel_ref,
                     },
                     dt,
+                    true,
                 );
-                fl |= o.flags;
-                o.torque
+                match r {
+                    Ok(o) => {
+                        fl |= o.flags;
+                        o.torque
+                    }
+                    // Missing measurement: repeat the last command, as
+                    // `SlidingModeTracker::step` does (this pipeline calls the
+                    // tracker on every good-dt step, so its last τ is ours).
+                    Err(f) => {
+                        fl |= f;
+                        self.last.tracker_torque
+                    }
+                }
             }
             Tracker::OutputFeedback(t) => {
                 let o = t.step(
@@ -899,16 +916,16 @@ impl Pipeline {
             }
         };
         // 8. Traction correction φ = τ + ν (eq. 42), clipped.
-        let tc = self.traction.step(
+        let tc = self.traction.update(
             traction::Input {
                 alpha: slip.alpha,
                 tau,
             },
             dt,
+            true,
         );
         fl |= tc.flags;
         // 9. Final guard (the blocks already clip; this is the contract).
-        let limit = cfg.motor.voltage_limit;
         let voltage = clamp_sym(tc.voltage, limit);
         if voltage != tc.voltage {
             fl |= flags::SATURATED;

@@ -382,9 +382,31 @@ impl SlidingModeTracker {
     /// * the command is clipped to `±K·u_max` ([`flags::SATURATED`]); a non-finite
     ///   intermediate (absurd but finite inputs) gives zero torque and
     ///   [`flags::STATE_RESET`]. The torque and voltage are always finite.
+    #[inline]
     pub fn step(&mut self, input: Input, dt: Real) -> Output {
-        let mut fl = 0;
         let dt_good = flags::dt_ok(dt);
+        match self.update(input, dt, dt_good) {
+            Ok(out) => {
+                if dt_good {
+                    self.last = out;
+                }
+                out
+            }
+            Err(fl) => {
+                let mut out = self.last;
+                out.flags = fl;
+                out
+            }
+        }
+    }
+
+    /// [`SlidingModeTracker::step`] without the held copy of the output: `Err(flags)`
+    /// when the measurement is missing (the caller repeats its last command). With
+    /// `dt_good = false` nothing is stored. Inlined into the pipeline, which checks
+    /// `dt` once and never reads the diagnostics it does not need.
+    #[inline(always)]
+    pub(crate) fn update(&mut self, input: Input, dt: Real, dt_good: bool) -> Result<Output, u32> {
+        let mut fl = 0;
         if !dt_good {
             fl |= flags::BAD_DT;
         }
@@ -403,15 +425,13 @@ impl SlidingModeTracker {
         let [theta_ref, omega_ref, accel_ref] = r;
 
         if !(input.theta.is_finite() && input.omega.is_finite()) {
-            let mut out = self.last;
-            out.flags = fl | flags::MISSING_MEASUREMENT;
             if dt_good {
                 self.reference = r;
             }
-            return out;
+            return Err(fl | flags::MISSING_MEASUREMENT);
         }
 
-        let p = self.cfg.p;
+        let p = &self.cfg.p;
         let e1 = input.theta - theta_ref; // eq. 31
         let e2 = input.omega - omega_ref; // eq. 31
         let rho = self.cfg.rho(e1, e2, omega_ref, accel_ref); // eq. 36
@@ -472,9 +492,8 @@ impl SlidingModeTracker {
         if dt_good {
             self.e0 = e0;
             self.reference = r;
-            self.last = out;
         }
-        out
+        Ok(out)
     }
 }
 

@@ -101,6 +101,7 @@ impl SpeedTracker {
     }
 
     /// One step.
+    #[inline]
     pub fn step(&mut self, x: TrackerInput, dt: Real) -> TrackerOutput {
         if !dt_ok(dt) {
             let mut o = self.last;

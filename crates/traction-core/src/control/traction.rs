@@ -98,7 +98,7 @@
 use crate::control::smc::{check_actuator, Actuator};
 use crate::error::{check_positive, check_range, ConfigError};
 use crate::flags;
-use crate::math::{clamp_sym, exp, fabs, sqrt, tanh};
+use crate::math::{clamp_sym, exp, fabs, sqrt, tanh, DtMemo};
 use crate::Real;
 
 /// Parameters of the traction controller (plain data; validate with [`Config::new`]).
@@ -346,6 +346,8 @@ pub struct Smoother {
     time_constant: Real,
     nu: Real,
     last_torque: Real,
+    /// exp(−dt/T_ν), by step size.
+    coeff: DtMemo<Real>,
 }
 
 impl Smoother {
@@ -360,6 +362,7 @@ impl Smoother {
             time_constant,
             nu: 0.0,
             last_torque: 0.0,
+            coeff: DtMemo::new(0.0),
         })
     }
 
@@ -387,6 +390,7 @@ impl Smoother {
     /// `dt <= 0`/non-finite or non-finite `nu`: ν_f is not advanced (and with a bad
     /// `dt` the held `|φ|` is not updated). A NaN `tau` gives zero torque,
     /// `saturated`. The torque and voltage are always finite and within the limits.
+    #[inline]
     pub fn apply(
         &mut self,
         tau: Real,
@@ -395,10 +399,24 @@ impl Smoother {
         dt: Real,
         actuator: &Actuator,
     ) -> Smoothed {
-        let dt_good = flags::dt_ok(dt);
+        self.apply_checked(tau, nu, slip_valid, dt, flags::dt_ok(dt), actuator)
+    }
+
+    /// [`Self::apply`] with `dt_good = dt_ok(dt)` given by the caller.
+    #[inline(always)]
+    pub(crate) fn apply_checked(
+        &mut self,
+        tau: Real,
+        nu: Real,
+        slip_valid: bool,
+        dt: Real,
+        dt_good: bool,
+        actuator: &Actuator,
+    ) -> Smoothed {
         let nu_f = if self.time_constant > 0.0 {
             if dt_good && nu.is_finite() {
-                let c = exp(-dt / self.time_constant);
+                let tc = self.time_constant;
+                let c = self.coeff.get(dt, |t| exp(-t / tc));
                 self.nu = c * self.nu + (1.0 - c) * nu;
             }
             self.nu
@@ -443,6 +461,7 @@ impl TractionController {
                 time_constant: cfg.smoothing,
                 nu: 0.0,
                 last_torque: 0.0,
+                coeff: DtMemo::new(0.0),
             },
         }
     }
@@ -473,10 +492,17 @@ impl TractionController {
     /// * φ beyond the actuator: clipped, [`flags::SATURATED`] (the applied φ, i.e.
     ///   τ + ν_f with smoothing). The torque and voltage are always finite and
     ///   within the limits.
+    #[inline]
     pub fn step(&mut self, input: Input, dt: Real) -> Output {
-        let p = self.cfg.p;
+        self.update(input, dt, flags::dt_ok(dt))
+    }
+
+    /// [`Self::step`] with `dt_good = dt_ok(dt)` given by the caller (the
+    /// pipeline checks `dt` once).
+    #[inline(always)]
+    pub(crate) fn update(&mut self, input: Input, dt: Real, dt_good: bool) -> Output {
+        let p = &self.cfg.p;
         let mut fl = 0;
-        let dt_good = flags::dt_ok(dt);
         if !dt_good {
             fl |= flags::BAD_DT;
         }
@@ -517,7 +543,9 @@ impl TractionController {
             (self.held_nu, self.held_w, false)
         };
         // φ = τ + ν_f (eq. 42), clipped; the missing-slip hold on |φ|.
-        let out = self.smoother.apply(tau, nu, valid, dt, &p.actuator);
+        let out = self
+            .smoother
+            .apply_checked(tau, nu, valid, dt, dt_good, &p.actuator);
         if out.saturated {
             fl |= flags::SATURATED;
         }

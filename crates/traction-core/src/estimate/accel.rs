@@ -37,7 +37,7 @@
 //! caller says "no reference now", e.g. while the wheel may be slipping).
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, CALIBRATING, MISSING_ACCEL};
-use crate::math::{lowpass_coeff, sin};
+use crate::math::{lowpass_coeff, sin, DtMemo};
 use crate::{Real, STANDARD_GRAVITY};
 
 /// Configuration of [`AccelConditioner`].
@@ -158,6 +158,8 @@ pub struct AccelConditioner {
     calibrated: bool,
     filtered: Real,
     velocity: Real,
+    /// The low-pass coefficient, by step size.
+    coeff: DtMemo<Real>,
     last: AccelOutput,
 }
 
@@ -180,6 +182,7 @@ impl AccelConditioner {
             calibrated: cfg.bias_window <= 0.0,
             filtered: 0.0,
             velocity: vel.initial_velocity,
+            coeff: DtMemo::new(0.0),
             last: AccelOutput {
                 bias: cfg.initial_bias,
                 velocity: vel.initial_velocity,
@@ -203,12 +206,21 @@ impl AccelConditioner {
     /// The reference is used only when `aiding_time_constant` > 0 and the bias
     /// window was over before this step; it is applied after the integration
     /// (module docs), also when the acceleration sample is missing.
+    #[inline]
     pub fn step_aided(&mut self, s: AccelSample, v_ref: Real, dt: Real) -> AccelOutput {
         if !dt_ok(dt) {
             let mut out = self.last;
             out.flags = BAD_DT;
             return out;
         }
+        self.last = self.update(s, v_ref, dt);
+        self.last
+    }
+
+    /// [`Self::step_aided`] for a `dt` the caller has checked (finite, > 0),
+    /// without the held copy of the output that a bad `dt` repeats.
+    #[inline(always)]
+    pub(crate) fn update(&mut self, s: AccelSample, v_ref: Real, dt: Real) -> AccelOutput {
         let mut flags = 0;
         let was_calibrated = self.calibrated;
         self.elapsed += dt;
@@ -235,7 +247,8 @@ impl AccelConditioner {
             }
         } else {
             let a = s.forward - gravity - self.bias;
-            let c = lowpass_coeff(self.cfg.cutoff, dt);
+            let wc = self.cfg.cutoff;
+            let c = self.coeff.get(dt, |t| lowpass_coeff(wc, t));
             let prev = self.filtered;
             self.filtered += c * (a - self.filtered);
             // Trapezoidal integration of the filtered acceleration.
@@ -254,13 +267,12 @@ impl AccelConditioner {
             self.filtered = 0.0;
             flags |= crate::flags::STATE_RESET;
         }
-        self.last = AccelOutput {
+        AccelOutput {
             accel: self.filtered,
             velocity: self.velocity,
             bias: self.bias,
             flags,
-        };
-        self.last
+        }
     }
 }
 

@@ -28,7 +28,7 @@ use super::dare::{dare_2x2, dare_scalar, gain_2x2, Mat2};
 use super::WheelModel;
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, MISSING_INPUT, MISSING_MEASUREMENT, STATE_RESET};
-use crate::math::{fabs, lowpass_coeff};
+use crate::math::{fabs, lowpass_coeff, DtMemo};
 use crate::Real;
 
 /// Measurement noise of a wheel-speed measurement that is a finite difference of
@@ -182,6 +182,10 @@ impl<G: Copy> Gains<G> {
     /// The gain for interval `dt`, computed by `f` on a miss (`None` keeps no entry).
     #[inline]
     fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> Option<G>) -> Option<G> {
+        // Fast path: a fixed-rate sensor repeats the interval exactly.
+        if self.slots[0].dt == dt && dt > 0.0 {
+            return Some(self.slots[0].gain);
+        }
         for s in &self.slots {
             if matches(s.dt, dt) {
                 return Some(s.gain);
@@ -206,6 +210,10 @@ pub struct ModifiedKalman {
     disturbance: Real,
     last_input: Real,
     gains: Gains<Real>,
+    /// (φ, γ) of the step (eq. 15 discretised) and the observer's low-pass
+    /// coefficient for the interval between errors, by step size.
+    disc: DtMemo<(Real, Real)>,
+    observer: DtMemo<Real>,
     since_update: Real,
     initialized: bool,
     last: SpeedEstimate,
@@ -224,6 +232,8 @@ impl ModifiedKalman {
             disturbance: 0.0,
             last_input: 0.0,
             gains: Gains::new(0.0),
+            disc: DtMemo::new((0.0, 0.0)),
+            observer: DtMemo::new(0.0),
             since_update: 0.0,
             initialized: false,
             last: SpeedEstimate::default(),
@@ -254,12 +264,21 @@ impl ModifiedKalman {
     }
 
     /// One filter step.
+    #[inline]
     pub fn step(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
         if !dt_ok(dt) {
             let mut out = self.last;
             out.flags = BAD_DT;
             return out;
         }
+        self.last = self.update(m, dt);
+        self.last
+    }
+
+    /// [`Self::step`] for a `dt` the caller has checked (finite, > 0), without
+    /// the held copy of the output that a bad `dt` repeats.
+    #[inline(always)]
+    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
         let mut flags = 0;
         let u = if m.input.is_finite() {
             self.last_input = m.input;
@@ -281,7 +300,7 @@ impl ModifiedKalman {
         self.since_update += dt;
         let model = self.cfg.model;
         let (a, b) = (model.a(), model.b());
-        let (phi, gamma) = model.discretize(dt);
+        let (phi, gamma) = self.disc.get(dt, |t| model.discretize(t));
         // Eq. 19: the ideal motor model, run open loop on u.
         self.omega_model = phi * self.omega_model + gamma * b * u;
         self.dt_since_err += dt;
@@ -292,7 +311,10 @@ impl ModifiedKalman {
             let e = y - self.omega_model;
             if self.err_valid {
                 let raw = (e - self.err_prev) / self.dt_since_err - a * e;
-                let c = lowpass_coeff(self.cfg.observer_cutoff, self.dt_since_err);
+                let wc = self.cfg.observer_cutoff;
+                let c = self
+                    .observer
+                    .get(self.dt_since_err, |t| lowpass_coeff(wc, t));
                 self.disturbance += c * (raw - self.disturbance);
             }
             self.err_prev = e;
@@ -307,10 +329,10 @@ impl ModifiedKalman {
             innovation = y - prior;
             let interval = self.since_update;
             self.since_update = 0.0;
-            let cfg = self.cfg;
+            let cfg = &self.cfg;
             let l = self
                 .gains
-                .get(interval, |t| Some(Self::gain_for(&cfg, t)))
+                .get(interval, |t| Some(Self::gain_for(cfg, t)))
                 .unwrap_or(1.0);
             prior + l * innovation
         } else {
@@ -325,14 +347,13 @@ impl ModifiedKalman {
             self.err_valid = false;
             flags |= STATE_RESET;
         }
-        self.last = SpeedEstimate {
+        SpeedEstimate {
             omega: self.omega,
             omega_dot: a * self.omega + b * u + self.disturbance,
             disturbance: self.disturbance,
             innovation,
             flags,
-        };
-        self.last
+        }
     }
 }
 
@@ -419,6 +440,8 @@ pub struct AugmentedKalman {
     last_input: Real,
     gains: Gains<[Real; 2]>,
     gain: [Real; 2],
+    /// (φ, γ) of the step (eq. 15 discretised), by step size.
+    disc: DtMemo<(Real, Real)>,
     since_update: Real,
     initialized: bool,
     last: SpeedEstimate,
@@ -433,6 +456,7 @@ impl AugmentedKalman {
             last_input: 0.0,
             gains: Gains::new([0.0, 0.0]),
             gain: [0.0, 0.0],
+            disc: DtMemo::new((0.0, 0.0)),
             since_update: 0.0,
             initialized: false,
             last: SpeedEstimate::default(),
@@ -450,12 +474,21 @@ impl AugmentedKalman {
     }
 
     /// One filter step.
+    #[inline]
     pub fn step(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
         if !dt_ok(dt) {
             let mut out = self.last;
             out.flags = BAD_DT;
             return out;
         }
+        self.last = self.update(m, dt);
+        self.last
+    }
+
+    /// [`Self::step`] for a `dt` the caller has checked (finite, > 0), without
+    /// the held copy of the output that a bad `dt` repeats.
+    #[inline(always)]
+    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
         let mut flags = 0;
         let u = if m.input.is_finite() {
             self.last_input = m.input;
@@ -474,9 +507,11 @@ impl AugmentedKalman {
             self.initialized = true;
         }
         self.since_update += dt;
-        let (f, g) = self.cfg.discrete(dt);
+        let model = &self.cfg.model;
+        // The first row of `AugmentedKalmanConfig::discrete`: ω' = φω + γ(bu + d).
+        let (phi, gamma) = self.disc.get(dt, |t| model.discretize(t));
         let prior = [
-            f[0][0] * self.x[0] + f[0][1] * self.x[1] + g[0] * u,
+            phi * self.x[0] + gamma * self.x[1] + gamma * model.b() * u,
             self.x[1],
         ];
         let mut innovation = 0.0;
@@ -484,7 +519,7 @@ impl AugmentedKalman {
             innovation = y - prior[0];
             let interval = self.since_update;
             self.since_update = 0.0;
-            let cfg = self.cfg;
+            let cfg = &self.cfg;
             // An interval without a Riccati solution keeps the previous gain (the
             // config was checked at its nominal dt).
             if let Some(k) = self.gains.get(interval, |t| cfg.steady_gain(t)) {
@@ -501,15 +536,13 @@ impl AugmentedKalman {
             self.x = [if have_y { y } else { 0.0 }, 0.0];
             flags |= STATE_RESET;
         }
-        let model = self.cfg.model;
-        self.last = SpeedEstimate {
+        SpeedEstimate {
             omega: self.x[0],
             omega_dot: model.a() * self.x[0] + model.b() * u + self.x[1],
             disturbance: self.x[1],
             innovation,
             flags,
-        };
-        self.last
+        }
     }
 }
 
@@ -529,6 +562,15 @@ impl SpeedFilter {
         match self {
             SpeedFilter::Modified(f) => f.step(m, dt),
             SpeedFilter::Augmented(f) => f.step(m, dt),
+        }
+    }
+
+    /// [`Self::step`] for a checked `dt` (see `AugmentedKalman::update`).
+    #[inline(always)]
+    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+        match self {
+            SpeedFilter::Modified(f) => f.update(m, dt),
+            SpeedFilter::Augmented(f) => f.update(m, dt),
         }
     }
 }
