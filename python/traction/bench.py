@@ -235,14 +235,18 @@ def _callgrind(exe: Path, n: int, out: Path) -> tuple[int, str]:
 
 
 def _self_costs(annotate: str) -> dict[str, int]:
-    """Exclusive instruction counts per function (all source files of it summed)."""
+    """Exclusive instruction counts per source file and function.
+
+    The blocks are inlined into ``Pipeline::step``, so the source file says which
+    block the instructions belong to (``smc.rs`` inlined in ``Pipeline::step`` is the
+    sliding-mode tracker)."""
     costs: dict[str, int] = {}
     for line in annotate.splitlines():
         m = re.match(r"^\s*([\d,]+)\s+\([^)]*\)\s+(\S+?):(\S+)", line)
         if not m:
             continue
-        fn = m.group(3)
-        costs[fn] = costs.get(fn, 0) + int(m.group(1).replace(",", ""))
+        key = f"{Path(m.group(2)).name} · {_short(m.group(3))}"
+        costs[key] = costs.get(key, 0) + int(m.group(1).replace(",", ""))
     return costs
 
 
@@ -276,9 +280,8 @@ def bench_pipeline(quick: bool, build: bool, workdir: Path) -> dict:
             rows = []
             for fn, v in s2.items():
                 d = (v - s1.get(fn, 0)) / (2 * (n2 - n1))
-                name = _short(fn)
-                if d >= 5 and re.match(r"^[A-Za-z_]", name):
-                    rows.append((name, d))
+                if d >= 5:
+                    rows.append((fn, d))
             rows.sort(key=lambda r: -r[1])
             res["top_functions"] = rows[:10]
         else:
@@ -657,22 +660,27 @@ def render(res: dict) -> str:
         goal = p.get("instructions_per_wheel_step", 0) <= 600
         lines += [
             "",
-            "Where the instructions go (callgrind, exclusive counts per wheel-step; libm "
-            "functions are the calls from all blocks):",
+            "Where the instructions go (callgrind, exclusive counts per wheel-step, by "
+            "source file · function: the blocks are inlined into `Pipeline::step`, so the "
+            "file names the block — `smc.rs` the tracker, `kalman.rs` the filter, "
+            "`traction.rs` the traction controller, `math.rs` the shared helpers and the "
+            "one-`exp` tanh; `exp.rs` is libm's exp, called by all of them):",
             "",
-            "| function | instructions |",
+            "| source file · function | instructions |",
             "| --- | ---: |",
         ]
         lines += [f"| `{fn}` | {v:.0f} |" for fn, v in p["top_functions"]]
         if not goal:
             lines += [
                 "",
-                "The goal of ≤ 600 is **not met**. Most of the excess is `exp` and "
-                "`tanh` (through `expm1`) of libm: coefficients that depend only on the "
-                "step `dt` — the filter's discretisation e^{−B dt/J}, the accelerometer and "
-                "detector low-pass coefficients, the smoothing e^{−dt/T_ν} — are recomputed "
-                "every step although `dt` is the same sample after sample; caching them per "
-                "`dt` (as the filter already does for its Riccati gain) removes those calls.",
+                "The goal of ≤ 600 is **not met**. What is already done: coefficients that "
+                "depend only on `dt` are computed once per step size (`math::DtMemo`), "
+                "`dt` is checked once and the blocks are inlined without their held-output "
+                "copies, and tanh costs one `exp`. What remains per step is three `exp` "
+                "(the traction mapping g(α) of eq. 40 and the two tanh of eq. 34 and 49: "
+                "they depend on the state, not on `dt`), the register spills around those "
+                "calls, and the robustness checks of every input and every state "
+                "(finite, in range, flags) that the contract asks for.",
             ]
     s = res["simulator"]
     r = s["rates"]
