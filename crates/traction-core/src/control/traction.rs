@@ -150,6 +150,9 @@ pub const MAX_SMOOTHING: f64 = 10.0;
 pub struct Config {
     p: Params,
     smoothing: Real,
+    /// c(max(η, 1)) of [`residual_constant`] (a golden-section search: computed
+    /// once here, not at every [`Config::neighbourhood_bound`]).
+    residual: Real,
 }
 
 impl Config {
@@ -169,7 +172,11 @@ impl Config {
             "traction.actuator.torque_per_volt",
             "traction.actuator.voltage_limit",
         )?;
-        Ok(Config { p, smoothing: 0.0 })
+        Ok(Config {
+            p,
+            smoothing: 0.0,
+            residual: residual_constant(p.eta),
+        })
     }
 
     /// The same configuration with the low-pass time constant `smoothing` T_ν \[s\]
@@ -210,11 +217,12 @@ impl Config {
         }
         let p = &self.p;
         let scale = p.slip_inertia * tau * p.epsilon;
+        // `residual` = c(η) for η ≥ 1 and c(1) for η < 1 (residual_constant clamps).
         if p.eta >= 1.0 {
-            sqrt(scale * residual_constant(p.eta) / damping)
+            sqrt(scale * self.residual / damping)
         } else {
             let lin = (1.0 - p.eta) * tau;
-            let c = residual_constant(1.0);
+            let c = self.residual;
             (lin + sqrt(lin * lin + 4.0 * damping * p.eta * scale * c)) / (2.0 * damping)
         }
     }
