@@ -29,7 +29,7 @@
 //! [`Sensing::Ideal`] drops the accelerometer and the filter: the controller gets
 //! the encoder angle (quantised, as always) and the *true* ω, v/r and α. This is
 //! the model of the NumPy reference (`python/traction/bench_numpy.py`).
-use crate::plant::{Plant, WheelParams, WheelState};
+use crate::plant::{Exact, Plant, TireCurve, WheelParams};
 use crate::run::nominal_model;
 use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
 use rand::{Rng, SeedableRng};
@@ -231,192 +231,10 @@ impl MuTable {
     }
 }
 
-/// μ(κ) of one wheel.
-trait TireCurve {
-    fn mu(&self, p: &WheelParams, slip: f64) -> f64;
-}
-
-struct Exact;
-
-impl TireCurve for Exact {
-    #[inline]
-    fn mu(&self, p: &WheelParams, slip: f64) -> f64 {
-        p.mf.mu(slip)
-    }
-}
-
 impl TireCurve for MuTable {
     #[inline]
     fn mu(&self, p: &WheelParams, slip: f64) -> f64 {
         p.mf.d * self.g(slip)
-    }
-}
-
-/// The plant of [`crate::plant::Plant`] with the tire evaluation as a parameter
-/// (the arithmetic of `Plant::step` operation for operation, so that with
-/// [`Exact`] it is bit-identical).
-struct LeanPlant<'a, T: TireCurve> {
-    tire: &'a T,
-    wheels: [WheelParams; 2],
-    ws: [WheelState; 2],
-    x: f64,
-    v: f64,
-    accel: f64,
-    sinkage: f64,
-    tether_force: f64,
-    mass: f64,
-    radius: f64,
-    sigma: f64,
-    damping: f64,
-    floor: f64,
-    res_static: f64,
-    res_coulomb: f64,
-    res_viscous: f64,
-    tether: Option<([f64; 3], f64)>,
-    dig_rate: f64,
-    max_sinkage: f64,
-    sinkage_grip: f64,
-    wheelbase: f64,
-}
-
-impl<'a, T: TireCurve> LeanPlant<'a, T> {
-    fn new(s: &Scenario, grip: [f64; 2], tire: &'a T) -> Result<Self, ScenarioError> {
-        // Parameters and the initial equilibrium from the reference plant.
-        let p = Plant::with_grip(s, grip)?;
-        Ok(Self {
-            tire,
-            wheels: p.wheels.clone(),
-            ws: p.ws,
-            x: p.x,
-            v: p.v,
-            accel: p.accel,
-            sinkage: p.sinkage,
-            tether_force: p.tether_force,
-            mass: s.robot.mass,
-            radius: s.robot.wheel_radius,
-            sigma: s.surface.relaxation_length,
-            damping: s.surface.contact_damping,
-            floor: s.surface.slip_floor,
-            res_static: s.robot.rolling_static + s.terrain.static_resistance,
-            res_coulomb: s.robot.rolling_coulomb + s.terrain.coulomb_resistance,
-            res_viscous: s.robot.rolling_viscous,
-            tether: if s.tether.enabled {
-                Some((s.tether.coefficients, s.tether.damping))
-            } else {
-                None
-            },
-            dig_rate: s.terrain.dig_rate,
-            max_sinkage: s.terrain.max_sinkage,
-            sinkage_grip: s.terrain.sinkage_grip,
-            wheelbase: s.robot.wheelbase,
-        })
-    }
-
-    #[inline]
-    fn grip(&self) -> f64 {
-        if self.max_sinkage > 0.0 {
-            1.0 + self.sinkage_grip * (self.sinkage / self.max_sinkage)
-        } else {
-            1.0
-        }
-    }
-
-    /// Specific force along the body, `accel + g·sin(pitch)` (exactly `accel`
-    /// without sinkage, where the pitch is −0).
-    #[inline]
-    fn specific_force(&self) -> f64 {
-        if self.sinkage == 0.0 {
-            self.accel
-        } else {
-            let pitch = -(self.sinkage / self.wheelbase).atan();
-            self.accel + G * pitch.sin()
-        }
-    }
-
-    #[inline]
-    fn step(&mut self, u: [f64; 2], h: f64) {
-        let r = self.radius;
-        let grip = self.grip();
-        let mut forces = [0.0; 2];
-        for (i, force) in forces.iter_mut().enumerate() {
-            let p = &self.wheels[i];
-            let s = self.ws[i];
-            let vn = self.v.abs().max((r * s.omega).abs()).max(self.floor);
-            let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
-            let limit = p.normal * grip * p.mf.d;
-            let f = (p.normal * grip * self.tire.mu(p, s.deflection / self.sigma)
-                + self.damping * rate)
-                .clamp(-limit, limit);
-            *force = f;
-            let drive = p.k * u[i] - p.b * s.omega - r * f;
-            let omega = karnopp(s.omega, drive, p.coulomb, p.stiction, p.j, h, STICK_BAND_W);
-            self.ws[i].omega = omega;
-            self.ws[i].force = f;
-        }
-        let tether = match self.tether {
-            Some((c, d)) => {
-                let fs = Plant::tether_static(&c, self.x);
-                if fs > 0.0 {
-                    (fs + d * self.v).max(0.0)
-                } else {
-                    0.0
-                }
-            }
-            None => 0.0,
-        };
-        self.tether_force = tether;
-        let net = forces[0] + forces[1] - tether - self.res_viscous * self.v;
-        let v_new = karnopp(
-            self.v,
-            net,
-            self.res_coulomb,
-            self.res_static,
-            self.mass,
-            h,
-            STICK_BAND_V,
-        );
-        self.accel = (v_new - self.v) / h;
-        self.v = v_new;
-        self.x += h * self.v;
-        let mut slip_speed: f64 = 0.0;
-        for s in self.ws.iter_mut() {
-            s.theta += h * s.omega;
-            let vs = r * s.omega - self.v;
-            let vn = self.v.abs().max((r * s.omega).abs()).max(self.floor);
-            s.deflection = (s.deflection + h * vs) / (1.0 + h * vn / self.sigma);
-            slip_speed = slip_speed.max(vs.abs());
-        }
-        if self.dig_rate > 0.0 && self.max_sinkage > 0.0 {
-            let dz = self.dig_rate * slip_speed * (1.0 - self.sinkage / self.max_sinkage);
-            self.sinkage = (self.sinkage + h * dz.max(0.0)).min(self.max_sinkage);
-        }
-    }
-}
-
-/// Karnopp stick/slip friction (as `crate::plant`).
-#[inline]
-fn karnopp(
-    vel: f64,
-    drive: f64,
-    coulomb: f64,
-    stiction: f64,
-    inertia: f64,
-    h: f64,
-    band: f64,
-) -> f64 {
-    if vel.abs() < band {
-        if drive.abs() <= stiction {
-            return 0.0;
-        }
-        let f = drive - coulomb * drive.signum();
-        return vel + h * f / inertia;
-    }
-    let f = drive - coulomb * vel.signum();
-    let next = vel + h * f / inertia;
-    if next * vel < 0.0 && drive.abs() <= stiction {
-        0.0
-    } else {
-        next
     }
 }
 
@@ -998,7 +816,7 @@ fn run_prepared(
     }
 }
 
-/// The closed loop on [`LeanPlant`] (the arithmetic of `crate::plant`).
+/// The closed loop on [`Plant`] with the tire curve `tire`.
 fn reference_loop<T: TireCurve>(
     s: &Scenario,
     prep: &Prepared,
@@ -1007,7 +825,7 @@ fn reference_loop<T: TireCurve>(
     tire: &T,
 ) -> Result<Summary, ScenarioError> {
     let mut lp = Loop::new(s, prep, seed, opts)?;
-    let mut plant = LeanPlant::new(s, lp.grip, tire)?;
+    let mut plant = Plant::with_grip(s, lp.grip)?;
     let Timing {
         sub, h, n_steps, ..
     } = lp.timing;
@@ -1025,7 +843,7 @@ fn reference_loop<T: TireCurve>(
                 let spec = plant.specific_force();
                 lp.mount(spec, [plant.ws[0].omega, plant.ws[1].omega], h);
             }
-            plant.step(u, h);
+            plant.step_with(tire, u, h);
         }
     }
     Ok(lp.finish())

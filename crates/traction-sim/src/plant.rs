@@ -210,8 +210,28 @@ impl Plant {
         normalized_slip(self.ws[i].omega, self.v, self.radius, self.floor)
     }
 
+    /// Specific force along the body [m/s²], `accel + g·sin(pitch)`: what an
+    /// ideal forward accelerometer reads (exactly `accel` without sinkage, where
+    /// the pitch is −0).
+    #[inline]
+    pub fn specific_force(&self) -> f64 {
+        if self.sinkage == 0.0 {
+            self.accel
+        } else {
+            self.accel + G * self.pitch().sin()
+        }
+    }
+
     /// Advance by `h` [s] with voltages `u` = [right, left] [V] held.
     pub fn step(&mut self, u: [f64; 2], h: f64) {
+        self.step_with(&Exact, u, h)
+    }
+
+    /// [`Plant::step`] with the tire curve `tire` in place of the exact Magic
+    /// Formula (the lean batch's table, `crate::lean`); with [`Exact`] it is
+    /// `step`.
+    #[inline]
+    pub(crate) fn step_with<T: TireCurve>(&mut self, tire: &T, u: [f64; 2], h: f64) {
         let r = self.radius;
         let grip = self.grip();
         let mut forces = [0.0; 2];
@@ -223,7 +243,7 @@ impl Plant {
             let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
             let normal = p.normal * self.normal_scale[i];
             let limit = normal * grip * p.mf.d;
-            let f = (normal * grip * p.mf.mu(s.deflection / self.sigma) + self.damping * rate)
+            let f = (normal * grip * tire.mu(p, s.deflection / self.sigma) + self.damping * rate)
                 .clamp(-limit, limit);
             forces[i] = f;
             let drive = p.k * u[i] - p.b * s.omega - r * f;
@@ -294,6 +314,23 @@ fn invert_mu(mf: &MagicFormula, mu: f64, peak: f64) -> f64 {
         }
     }
     0.5 * (lo + hi)
+}
+
+/// μ(κ) of one wheel: the exact Magic Formula ([`Exact`]) or a cheaper
+/// evaluation of it (`crate::lean::MuTable`).
+pub(crate) trait TireCurve {
+    /// Friction coefficient of wheel `p` at contact slip `slip`.
+    fn mu(&self, p: &WheelParams, slip: f64) -> f64;
+}
+
+/// The Magic Formula as written (`MagicFormula::mu`: two `atan`, one `sin`).
+pub(crate) struct Exact;
+
+impl TireCurve for Exact {
+    #[inline]
+    fn mu(&self, p: &WheelParams, slip: f64) -> f64 {
+        p.mf.mu(slip)
+    }
 }
 
 /// Karnopp stick/slip friction on one velocity: `drive` is every other force; a

@@ -426,7 +426,7 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
         u_applied = u_cmd;
         let u_plant = u_cmd.map(|u| u.clamp(-amp_limit, amp_limit));
         for _ in 0..sub {
-            let spec = plant.accel + 9.80665 * plant.pitch().sin();
+            let spec = plant.specific_force();
             let ws = 0.5 * (plant.ws[0].omega.abs() + plant.ws[1].omega.abs());
             sensors.mount_step(spec, ws, h, &mut rng);
             plant.step(u_plant, h);
