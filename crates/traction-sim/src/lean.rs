@@ -30,9 +30,9 @@
 //! the encoder angle (quantised, as always) and the *true* ω, v/r and α. This is
 //! the model of the NumPy reference (`python/traction/bench_numpy.py`).
 use crate::plant::{Exact, Plant, TireCurve, WheelParams};
-use crate::run::nominal_model;
+use crate::run::{nominal_model, Sensors};
 use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -235,57 +235,6 @@ impl TireCurve for MuTable {
     #[inline]
     fn mu(&self, p: &WheelParams, slip: f64) -> f64 {
         p.mf.d * self.g(slip)
-    }
-}
-
-/// The accelerometer model of `crate::run` (same draws in the same order).
-struct Accelerometer {
-    bias: f64,
-    white_std: f64,
-    vib_gain: f64,
-    wm: f64,
-    mount: [f64; 2],
-    resolution: f64,
-    range: f64,
-}
-
-impl Accelerometer {
-    fn new(s: &Scenario, rng: &mut ChaCha8Rng) -> Self {
-        let a = &s.sensors.accelerometer;
-        let bias = if a.bias > 0.0 {
-            rng.random_range(-a.bias..=a.bias)
-        } else {
-            0.0
-        };
-        Self {
-            bias,
-            white_std: a.noise_density * (s.timing.control_rate / 2.0).sqrt(),
-            vib_gain: a.vibration,
-            wm: 2.0 * std::f64::consts::PI * a.mount_frequency,
-            mount: [0.0, 0.0],
-            resolution: a.resolution,
-            range: a.range,
-        }
-    }
-
-    #[inline]
-    fn mount_step(&mut self, specific_force: f64, wheel_speed: f64, h: f64, rng: &mut ChaCha8Rng) {
-        let n: f64 = StandardNormal.sample(rng);
-        let input = specific_force + self.vib_gain * wheel_speed.abs() * n;
-        let [y, yd] = self.mount;
-        let ydd = self.wm * self.wm * (input - y) - 2.0 * 0.7 * self.wm * yd;
-        let yd = yd + h * ydd;
-        self.mount = [y + h * yd, yd];
-    }
-
-    #[inline]
-    fn sample(&self, rng: &mut ChaCha8Rng) -> f64 {
-        let n: f64 = StandardNormal.sample(rng);
-        let mut a = self.mount[0] + self.bias + self.white_std * n;
-        if self.resolution > 0.0 {
-            a = (a / self.resolution).round() * self.resolution;
-        }
-        a.clamp(-self.range, self.range)
     }
 }
 
@@ -637,7 +586,8 @@ impl Prepared {
 struct Loop<'s> {
     s: &'s Scenario,
     rng: ChaCha8Rng,
-    sensor: Accelerometer,
+    /// The sensor models of `crate::run` (same draws in the same order).
+    sensor: Sensors,
     grip: [f64; 2],
     filters: [SpeedFilter; 2],
     accel: AccelConditioner,
@@ -660,7 +610,7 @@ impl<'s> Loop<'s> {
     ) -> Result<Self, ScenarioError> {
         // The draws of `crate::run::simulate`, in its order: bias, then the grips.
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let sensor = Accelerometer::new(s, &mut rng);
+        let sensor = Sensors::new(s, &mut rng);
         let spread = s.surface.peak_friction_spread;
         let grip = [0, 1].map(|_| {
             let n: f64 = StandardNormal.sample(&mut rng);
@@ -700,7 +650,7 @@ impl<'s> Loop<'s> {
             .map(|th| (th * cpr / (2.0 * std::f64::consts::PI)).floor());
         let q = self.q;
         let est: [Feed; 2] = if self.simulated {
-            let a_meas = self.sensor.sample(&mut self.rng);
+            let a_meas = self.sensor.accel_sample(&mut self.rng);
             let a = self.accel.step(
                 AccelSample {
                     forward: a_meas,

@@ -129,8 +129,8 @@ pub const CONTROL_COLUMNS: [&str; 10] = [
 ];
 
 /// Sensor models (encoder quantisation, accelerometer with bias, noise, vibration,
-/// tilt, a foam mount low-pass, resolution and range).
-struct Sensors {
+/// tilt, a foam mount low-pass, resolution and range). Also the lean batch's.
+pub(crate) struct Sensors {
     cpr: f64,
     bias: f64,
     white_std: f64,
@@ -142,7 +142,7 @@ struct Sensors {
 }
 
 impl Sensors {
-    fn new(s: &Scenario, rng: &mut ChaCha8Rng) -> Self {
+    pub(crate) fn new(s: &Scenario, rng: &mut ChaCha8Rng) -> Self {
         let a = &s.sensors.accelerometer;
         let bias = if a.bias > 0.0 {
             rng.random_range(-a.bias..=a.bias)
@@ -168,7 +168,14 @@ impl Sensors {
 
     /// Advance the foam mount (2nd order, ζ = 0.7) at the plant rate; input is the
     /// specific force plus motor vibration.
-    fn mount_step(&mut self, specific_force: f64, wheel_speed: f64, h: f64, rng: &mut ChaCha8Rng) {
+    #[inline]
+    pub(crate) fn mount_step(
+        &mut self,
+        specific_force: f64,
+        wheel_speed: f64,
+        h: f64,
+        rng: &mut ChaCha8Rng,
+    ) {
         let n: f64 = StandardNormal.sample(rng);
         let input = specific_force + self.vib_gain * wheel_speed.abs() * n;
         let [y, yd] = self.mount;
@@ -177,7 +184,8 @@ impl Sensors {
         self.mount = [y + h * yd, yd];
     }
 
-    fn accel_sample(&self, rng: &mut ChaCha8Rng) -> f64 {
+    #[inline]
+    pub(crate) fn accel_sample(&self, rng: &mut ChaCha8Rng) -> f64 {
         let n: f64 = StandardNormal.sample(rng);
         let mut a = self.mount[0] + self.bias + self.white_std * n;
         if self.resolution > 0.0 {
