@@ -23,9 +23,66 @@ unary!(sin, sin, sinf, "Sine.");
 unary!(cos, cos, cosf, "Cosine.");
 unary!(atan, atan, atanf, "Arctangent.");
 unary!(tan, tan, tanf, "Tangent.");
-unary!(exp, exp, expf, "Exponential.");
 unary!(sqrt, sqrt, sqrtf, "Square root.");
 unary!(fabs, fabs, fabsf, "Absolute value.");
+
+/// Exponential, bit-identical to `libm::exp` (f64) and inlined.
+///
+/// The per-step laws need e^x of the state (eq. 40, and tanh below); a call into
+/// libm costs the call, `scalbn` and the spill of every live register around it.
+/// For |x| in (2⁻²⁸, 700) this is libm's own algorithm (FreeBSD `e_exp.c`: the
+/// reduction x = k·ln2 + r, the degree-5 Remez rational approximation) written
+/// out here, with the scaling by 2ᵏ as one multiplication — exact, since the
+/// result is normal in that range (`scalbn` does the same then). Any other x
+/// (tiny, huge, inf, NaN) goes to `libm::exp`. The tests compare the two bit for
+/// bit. f32: `libm::expf`.
+#[inline(always)]
+pub fn exp(x: Real) -> Real {
+    #[cfg(not(feature = "f32"))]
+    {
+        // libm's constants, by their bit patterns (FreeBSD e_exp.c).
+        let ln2hi: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+        let ln2lo: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+        let invln2: f64 = f64::from_bits(0x3ff7_1547_652b_82fe);
+        let p1: f64 = f64::from_bits(0x3fc5_5555_5555_553e);
+        let p2: f64 = f64::from_bits(0xbf66_c16c_16be_bd93);
+        let p3: f64 = f64::from_bits(0x3f11_566a_af25_de2c);
+        let p4: f64 = f64::from_bits(0xbebb_bd41_c5d2_6bf1);
+        let p5: f64 = f64::from_bits(0x3e66_3769_72be_a4d0);
+        let hx = ((x.to_bits() >> 32) as u32) & 0x7fff_ffff;
+        // 0x3e30_0000: |x| ≤ 2⁻²⁸; 0x4085_e000: |x| ≥ 700.
+        if hx <= 0x3e30_0000 || hx >= 0x4085_e000 {
+            return libm::exp(x);
+        }
+        let (k, hi, lo) = if hx > 0x3fd6_2e42 {
+            // |x| > ln2/2
+            let k: i32 = if hx >= 0x3ff0_a2b2 {
+                // |x| ≥ 1.5·ln2
+                (invln2 * x + if x < 0.0 { -0.5 } else { 0.5 }) as i32
+            } else if x < 0.0 {
+                -1
+            } else {
+                1
+            };
+            (k, x - k as f64 * ln2hi, k as f64 * ln2lo)
+        } else {
+            (0, x, 0.0)
+        };
+        let r = hi - lo;
+        let rr = r * r;
+        let c = r - rr * (p1 + rr * (p2 + rr * (p3 + rr * (p4 + rr * p5))));
+        let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+        if k == 0 {
+            y
+        } else {
+            y * f64::from_bits(((k + 1023) as u64) << 52)
+        }
+    }
+    #[cfg(feature = "f32")]
+    {
+        libm::expf(x)
+    }
+}
 
 /// Hyperbolic tangent, from one `exp` (f64), or `libm::tanhf` (f32).
 ///
@@ -148,6 +205,7 @@ impl<T: Copy> DtMemo<T> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     /// The one-`exp` tanh against libm's (an independent implementation), over a
@@ -180,6 +238,43 @@ mod tests {
         assert_eq!(tanh(f64::INFINITY), 1.0);
         assert_eq!(tanh(f64::NEG_INFINITY), -1.0);
         assert!(tanh(f64::NAN).is_nan());
+    }
+
+    /// The inlined exp is libm's, bit for bit, over every range it handles itself
+    /// and at the branch points; and it hands the rest to libm.
+    #[test]
+    #[cfg(not(feature = "f32"))]
+    fn exp_is_libm_bit_for_bit() {
+        let mut xs = std::vec::Vec::new();
+        let n = 400_000;
+        for i in 0..=n {
+            let a = 10f64.powf(-12.0 + 15.0 * i as f64 / n as f64); // 1e-12 … 1e3
+            xs.push(a);
+            xs.push(-a);
+        }
+        for b in [
+            0.5 * core::f64::consts::LN_2,
+            1.5 * core::f64::consts::LN_2,
+            700.0,
+            708.4,
+        ] {
+            let mut v = b;
+            for _ in 0..64 {
+                xs.extend([v, -v]);
+                v = f64::from_bits(v.to_bits() + 1);
+            }
+        }
+        xs.extend([0.0, -0.0, 1e-300, 3.7e-9, 709.7, 710.0, -745.0, -746.0]);
+        xs.extend([f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN]);
+        for x in xs {
+            let (got, want) = (exp(x), libm::exp(x));
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "exp({x:e}) = {got:e}, libm {want:e}"
+            );
+        }
+        assert!(exp(f64::NAN).is_nan());
     }
 
     #[test]

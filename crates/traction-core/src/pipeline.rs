@@ -81,7 +81,7 @@ use crate::estimate::kalman::{
 };
 use crate::estimate::slip::combine;
 use crate::estimate::WheelModel;
-use crate::flags::{self, dt_ok};
+use crate::flags;
 use crate::math::{clamp_sym, fabs, PI};
 use crate::Real;
 
@@ -809,7 +809,9 @@ impl Pipeline {
     /// within ±`motor.voltage_limit`, and `dt <= 0` (or > `max_dt`) repeats the last output with
     /// `flags = BAD_DT` without touching any state.
     pub fn step(&mut self, input: PipelineInput, dt: Real) -> PipelineOutput {
-        if !dt_ok(dt) || dt > self.cfg.max_dt {
+        // max_dt is validated finite: one pair of comparisons refuses NaN, ±inf,
+        // dt <= 0 and dt > max_dt (`!dt_ok(dt) || dt > max_dt`).
+        if !(dt > 0.0 && dt <= self.cfg.max_dt) {
             let mut out = self.last;
             out.flags = flags::BAD_DT;
             return out;

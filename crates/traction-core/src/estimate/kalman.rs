@@ -166,6 +166,8 @@ fn matches(cached: Real, dt: Real) -> bool {
 struct Gains<G: Copy> {
     slots: [GainCache<G>; 2],
     next: usize,
+    /// The slot of the last hit (checked first, by exact equality).
+    hit: usize,
 }
 
 impl<G: Copy> Gains<G> {
@@ -176,6 +178,7 @@ impl<G: Copy> Gains<G> {
                 gain: zero,
             }; 2],
             next: 0,
+            hit: 0,
         }
     }
 
@@ -183,16 +186,19 @@ impl<G: Copy> Gains<G> {
     #[inline]
     fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> Option<G>) -> Option<G> {
         // Fast path: a fixed-rate sensor repeats the interval exactly.
-        if self.slots[0].dt == dt && dt > 0.0 {
-            return Some(self.slots[0].gain);
+        let last = &self.slots[self.hit];
+        if last.dt == dt && dt > 0.0 {
+            return Some(last.gain);
         }
-        for s in &self.slots {
+        for (i, s) in self.slots.iter().enumerate() {
             if matches(s.dt, dt) {
+                self.hit = i;
                 return Some(s.gain);
             }
         }
         let g = f(dt)?;
         self.slots[self.next] = GainCache { dt, gain: g };
+        self.hit = self.next;
         self.next ^= 1;
         Some(g)
     }
