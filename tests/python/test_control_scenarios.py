@@ -72,7 +72,9 @@ def test_negative_decay_rate_is_explained():
 
 
 def test_unknown_kind_is_refused():
-    with pytest.raises(ValueError, match="toml"):
+    with pytest.raises(
+        ValueError, match=r"^controller\.traction\.kind: line 2: unknown variant `abs`"
+    ):
         _native.validate_scenario('[controller.traction]\nkind = "abs"')
 
 

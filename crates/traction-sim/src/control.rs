@@ -579,13 +579,23 @@ mod tests {
         let e = Scenario::from_toml("[controller.traction]\ndecay_rate = -0.2\n").unwrap_err();
         assert_eq!(e.field, "controller.traction.decay_rate");
         assert!(e.message.contains("decay_rate = 0.2"), "{e}");
-        for bad in [
-            "[controller]\nkind = \"pid\"\n",
-            "[controller.traction]\nkind = \"abs\"\n",
-            "[controller.traction]\ngain = 1.0\n",
+        // Unknown keys and variants name their table path and the line.
+        for (bad, field) in [
+            ("[controller]\nkind = \"pid\"\n", "controller.kind"),
+            (
+                "[controller.traction]\nkind = \"abs\"\n",
+                "controller.traction.kind",
+            ),
+            (
+                "[controller.traction]\ngain = 1.0\n",
+                "controller.traction.gain",
+            ),
         ] {
             let e = Scenario::from_toml(bad).unwrap_err();
-            assert_eq!(e.field, "toml", "{bad}");
+            assert_eq!(e.field, field, "{bad}");
+            assert!(e.message.starts_with("line 2: unknown"), "{e}");
         }
+        let e = Scenario::from_toml("[surface\nd = 1\n").unwrap_err();
+        assert_eq!(e.field, "toml", "a syntax error has no field: {e}");
     }
 }

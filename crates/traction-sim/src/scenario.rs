@@ -10,7 +10,8 @@ use std::fmt;
 /// A scenario could not be used: which field, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioError {
-    /// Dotted path of the field (`"motor.inertia"`), or `"toml"` for a syntax error.
+    /// Dotted path of the field (`"motor.inertia"`, also for an unknown key), or
+    /// `"toml"` for a syntax error.
     pub field: String,
     /// What is wrong, including the allowed range.
     pub message: String,
@@ -812,10 +813,19 @@ impl Scenario {
     /// A syntax error, an unknown key or a wrong type names the key (and line);
     /// an out-of-range value names the field and the allowed range.
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| {
+        // serde_path_to_error names the table of a bad or unknown key
+        // (`surface`, `controller.traction`), which toml's own error does not.
+        let de = toml::Deserializer::new(text);
+        let s: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let e = e.into_inner();
             let msg = e.message().to_string();
             ScenarioError {
-                field: "toml".into(),
+                field: if path.is_empty() || path == "." {
+                    "toml".into()
+                } else {
+                    path
+                },
                 message: match e.span() {
                     Some(span) => {
                         let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
