@@ -106,12 +106,13 @@ use crate::Real;
 /// Defaults: Table 2, experiment 5 (ε = 5, η = 1, a = 0.2), the one the thesis
 /// shows in time (Fig. 28–29). The low-pass on ν is set on the validated
 /// [`Config`] ([`Config::with_smoothing`], default 0 = the law as printed);
-/// `scenarios/table2.toml` and [`crate::pipeline::TractionSettings`] use
-/// `slip_inertia = 1.0` with `smoothing = 0.1` s.
+/// `scenarios/table2.toml` and [`crate::pipeline::TractionSettings`] use the
+/// same `slip_inertia = 1.0` with `smoothing = 0.1` s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
     /// Slip-scaling inertia `Ĵ_s` [kg·m²] of `w = (α/Ĵ_s)(1 − g)`, a tuning scale
-    /// (not necessarily the wheel's inertia), range (0, 1000]. Default 0.1.
+    /// (not necessarily the wheel's inertia), range (0, 1000]. Default 1 (the
+    /// value calibrated on Table 2's row 5, `scenarios/table2.toml`).
     pub slip_inertia: Real,
     /// Decay rate `a` [s/rad] of `g(α) = exp(−a|α|)` (eq. 40); Table 2 prints −0.2,
     /// entered here as the positive rate 0.2. Range (0, 1000]. Default 0.2.
@@ -131,7 +132,7 @@ pub struct Params {
 impl Default for Params {
     fn default() -> Self {
         Params {
-            slip_inertia: 0.1,
+            slip_inertia: 1.0,
             decay_rate: 0.2,
             epsilon: 5.0,
             eta: 1.0,
@@ -606,7 +607,11 @@ mod tests {
         let a = thesis_neighbourhood_bound(5.0, 0.1, 0.12);
         assert!(fabs(a - sqrt(5.0 * 0.1 / 0.48)) < 1e-6);
         assert_eq!(thesis_neighbourhood_bound(5.0, 0.1, 0.0), Real::INFINITY);
-        let cfg = Config::new(Params::default()).unwrap();
+        let base = Params {
+            slip_inertia: 0.1,
+            ..Params::default()
+        };
+        let cfg = Config::new(base).unwrap();
         // η = 1: sqrt(Ĵ_s |τ| c ε / B); with |τ| = 1 N·m, Ĵ_s = Ĵ and c → 1/4 it is eq. 51.
         let b = cfg.neighbourhood_bound(1.0, 0.12);
         assert!(fabs(b - sqrt(0.1 * 5.0 * residual_constant(1.0) / 0.12)) < 1e-6);
@@ -614,23 +619,15 @@ mod tests {
         // Grows with ε and |τ| (Table 2's trend: α_ss grows with ε), shrinks with η.
         let wide = Config::new(Params {
             epsilon: 10.0,
-            ..Params::default()
+            ..base
         })
         .unwrap();
         assert!(wide.neighbourhood_bound(1.0, 0.12) > b);
         assert!(cfg.neighbourhood_bound(2.0, 0.12) > b);
-        let strong = Config::new(Params {
-            eta: 1.2,
-            ..Params::default()
-        })
-        .unwrap();
+        let strong = Config::new(Params { eta: 1.2, ..base }).unwrap();
         assert!(strong.neighbourhood_bound(1.0, 0.12) < b);
         // η = 0: the open-loop equilibrium of eq. 41 with g → 0, |τ|/B.
-        let off = Config::new(Params {
-            eta: 0.0,
-            ..Params::default()
-        })
-        .unwrap();
+        let off = Config::new(Params { eta: 0.0, ..base }).unwrap();
         assert!(fabs(off.neighbourhood_bound(0.6, 0.12) - 5.0) < 1e-4);
         assert_eq!(cfg.neighbourhood_bound(0.0, 0.12), 0.0);
         assert_eq!(cfg.neighbourhood_bound(1.0, 0.0), Real::INFINITY);
