@@ -86,6 +86,7 @@ class _State:
         self.batch: dict[str, list[bytes]] = {}
         self.stamps: dict[str, list[int]] = {}
         self.count = 0
+        self.limit = BATCH
 
     def channel(self, buf, off: int, end: int) -> None:
         (cid,) = _U16.unpack_from(buf, off)
@@ -127,6 +128,8 @@ def _records(buf, start: int, end: int, state: _State, in_chunk: bool):
                 batch[topic].append(bytes(buf[body + 22 : nxt]))
                 stamps[topic].append(log_time)
                 state.count += 1
+                if in_chunk and state.count >= state.limit:
+                    yield 0, 0  # a full batch: the caller takes it
         elif op == _OP_CHANNEL:
             state.channel(buf, body, nxt)
         elif op == _OP_CHUNK and not in_chunk:
@@ -138,10 +141,51 @@ def _records(buf, start: int, end: int, state: _State, in_chunk: bool):
         raise McapFormatError("no data-end or footer record: the file is truncated")
 
 
+def check(path: str | Path) -> None:
+    """Walk the top-level records of an MCAP file (chunk headers, not their contents):
+    raises :class:`McapFormatError` for what :func:`iter_batches` would stop at midway
+    (a truncated file, no data-end/footer record, an unsupported chunk compression), so
+    that a caller streaming the batches can choose another reader before the first."""
+    p = Path(path)
+    with p.open("rb") as f:
+        if p.stat().st_size < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
+            raise McapFormatError("not an MCAP file (bad magic)")
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    buf = memoryview(mm)
+    try:
+        off, end = 8, len(buf)
+        while True:
+            if off + 9 > end:
+                raise McapFormatError(f"truncated record header at byte {off}")
+            op, length = _REC.unpack_from(buf, off)
+            body, nxt = off + 9, off + 9 + length
+            if nxt > end:
+                raise McapFormatError(f"truncated record (opcode {op:#x}) at byte {off}")
+            if op == _OP_CHUNK:
+                kind, o2 = _string(buf, body + _CHUNK_HEAD.size)
+                if kind not in ("", "zstd", "lz4"):
+                    raise McapFormatError(f"unsupported chunk compression {kind!r}")
+                (rlen,) = struct.unpack_from("<Q", buf, o2)
+                if o2 + 8 + rlen > nxt:
+                    raise McapFormatError("chunk records past the end of the chunk")
+            elif op in (_OP_DATA_END, _OP_FOOTER):
+                return
+            off = nxt
+    except struct.error as err:
+        raise McapFormatError(f"truncated record: {err}") from None
+    finally:
+        try:
+            buf.release()
+            mm.close()
+        except BufferError:
+            pass
+
+
 def iter_batches(
-    path: str | Path, topics: set[str]
+    path: str | Path, topics: set[str], batch: int = BATCH
 ) -> Iterator[tuple[dict[str, list[bytes]], dict[str, np.ndarray]]]:
-    """Yield ``(raws, log_times_ns)`` per topic in batches of about :data:`BATCH` messages.
+    """Yield ``(raws, log_times_ns)`` per topic in batches of at most ``batch`` messages
+    (default :data:`BATCH`).
 
     Raises
     ------
@@ -159,9 +203,10 @@ def iter_batches(
     buf = memoryview(mm)
     try:
         state = _State(set(topics))
+        state.limit = max(int(batch), 1)
         walk = _records(buf, 8, len(buf), state, in_chunk=False)
         for cbody, cend in walk:
-            if state.count >= BATCH:
+            if state.count >= state.limit:
                 yield state.take()
             _start, _end, size, _crc = _CHUNK_HEAD.unpack_from(buf, cbody)
             kind, off = _string(buf, cbody + _CHUNK_HEAD.size)
@@ -174,7 +219,7 @@ def iter_batches(
                 raise McapFormatError("chunk decompressed to the wrong size")
             cbuf = memoryview(raw)
             for _ in _records(cbuf, 0, len(cbuf), state, in_chunk=True):
-                pass
+                yield state.take()
         walk.close()
         if state.count:
             yield state.take()

@@ -1,6 +1,10 @@
-"""Read robot logs (CSV files, ROS 2 bags) into :class:`~traction.logs.streams.LogData`.
+"""Read robot logs (CSV files, ROS 2 bags), streaming or into :class:`~.streams.LogData`.
 
-Both readers return the same thing: per wheel its angle or speed and its motor
+:class:`LogReader` reads a log in bounded pieces: it yields :class:`LogChunk` s, the
+cleaned samples of each stream that became final, with memory independent of the
+length of the log (what ``traction analyze`` uses). :func:`read_csv`, :func:`read_bag`
+and :func:`read_log` collect the same pieces into whole-log streams (the same samples,
+whatever the chunk sizes). Either way: per wheel its angle or speed and its motor
 input, and the forward accelerometer, each a cleaned stream with its own stamps
 (see :mod:`traction.logs.streams`), plus a :class:`ReadReport` that accounts for
 every sample.
@@ -22,23 +26,37 @@ ROS 2 bags (:func:`read_bag`)
     can parse is rejected as undecodable (counted). Bags without embedded message
     definitions use the ROS 2 Humble type store.
 
-Memory: bags are decoded in batches of :data:`traction.logs._mcap.BATCH` messages
-and only the numbers are kept (8 bytes per value: a JointState of two wheels is 5
-values, an Imu 7), never the raw messages of the whole bag. MCAP storage (the rosbag2
-default) is read by a lean reader (:mod:`traction.logs._mcap`, memory-mapped, one
-chunk at a time) that is several times faster than ``rosbags``' message iterator;
-SQLite bags, compressed bags and any file the lean reader does not accept go through
-``rosbags`` (still in batches). CSV files are parsed whole (pyarrow), only the
-columns ROBOT.toml asks for. The decoded streams, the timeline and the estimates are
-arrays over the whole log: memory grows with the log's length (about 100 bytes per
-timeline step and wheel), which is what bounds the size of a log that can be analysed.
+Order of samples: each CSV file, and each bag, is a *source*. A sample stamped more
+than ``[log] reorder_window`` [s] before the newest stamp read before it from its
+source (CSV: the rows above it; bag: the messages received before it, all topics) is
+rejected as "out of order beyond reorder window" (counted); later samples are sorted
+in (counted as "out-of-order (sorted)"). So a source's samples can be released once
+they are older than its newest stamp minus the window, and the reorder buffer holds
+about ``reorder_window`` seconds of samples.
+
+Memory: CSV files are parsed in blocks (pyarrow's streaming CSV reader, only the
+columns ROBOT.toml asks for; a lenient row parser takes over, from the same row, where
+pyarrow cannot parse a block); bags are decoded in batches of at most
+:data:`traction.logs._mcap.BATCH` messages and only the numbers are kept (8 bytes per
+value), never the raw messages of the whole bag. MCAP storage (the rosbag2 default) is
+read by a lean reader (:mod:`traction.logs._mcap`, memory-mapped, one chunk at a time,
+its record structure checked before the first batch) that is several times faster than
+``rosbags``' message iterator; SQLite bags, compressed bags and any file the lean reader
+does not accept go through ``rosbags`` (still in batches). What waits for a prefix of
+the log: a stream's median period (its first :data:`~traction.logs.streams.PERIOD_INTERVALS`
+intervals: gaps, encoder breaks), and for a bag the time origin, the stamp choice of
+each topic and the speed source of each wheel, decided on its first
+:data:`PREFIX_MESSAGES` messages (until every wheel's joint has been seen). A
+:class:`LogReader` holds only those prefixes, the reorder buffers and one batch.
+:func:`read_csv` / :func:`read_bag` return whole-log arrays (memory grows with the log).
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,19 +68,26 @@ from .robot import STANDARD_GRAVITY, RobotConfig, WheelConfig
 from .streams import (
     EMPTY_FIELD,
     FIELD_ABSENT,
+    PERIOD_INTERVALS,
     SHORT_ROW,
     UNDECODABLE,
     UNPARSEABLE,
+    EncoderUnwrapper,
     LogData,
     ReadReport,
     Stream,
-    StreamReport,
+    StreamCleaner,
     WheelLog,
-    clean,
-    unwrap_encoder,
 )
 
-__all__ = ["read_bag", "read_csv", "read_log"]
+__all__ = ["CHUNK_ROWS", "LogChunk", "LogReader", "read_bag", "read_csv", "read_log"]
+
+#: Rows (CSV) or messages (bags) per piece a :class:`LogReader` reads at a time.
+CHUNK_ROWS = 65_536
+#: Bags: messages read before the time origin, the stamp choice of each topic and the
+#: speed source of each wheel are decided (module docstring).
+PREFIX_MESSAGES = 4096
+_CSV_BLOCK = 1 << 22  # bytes per block of pyarrow's streaming CSV reader
 
 _OK, _EMPTY, _BAD_TEXT, _SHORT = 0, 1, 2, 3
 _CODE_REASON = {_EMPTY: EMPTY_FIELD, _BAD_TEXT: UNPARSEABLE, _SHORT: SHORT_ROW}
@@ -72,9 +97,15 @@ def _pre(codes: np.ndarray) -> dict[str, np.ndarray]:
     return {reason: codes == c for c, reason in _CODE_REASON.items()}
 
 
+def _cat(parts: list[np.ndarray], dtype: Any = np.float64) -> np.ndarray:
+    if not parts:
+        return np.zeros(0, dtype=dtype)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 # --------------------------------------------------------------------------- CSV
 class _CsvFile:
-    """Header and lazily parsed numeric columns of one CSV file."""
+    """Header and streamed numeric columns of one CSV file."""
 
     def __init__(self, path: Path, time_column: str):
         self.path = path
@@ -94,27 +125,23 @@ class _CsvFile:
                 f"{path.name}: no time column {time_column!r} ([log] time_column); "
                 f"columns: {', '.join(self.columns)}"
             )
-        self._data: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
         self.wanted: set[str] = {time_column}
 
     def has(self, col: str) -> bool:
         return col in self.columns
 
-    def get(self, col: str) -> tuple[np.ndarray, np.ndarray]:
-        """(values, codes) of a column; codes: 0 ok, 1 empty, 2 unparseable, 3 short row."""
-        if self._data is None:
-            self._data = self._parse()
-        return self._data[col]
-
-    def _parse(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    def iter_chunks(self, rows: int) -> Iterator[dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """Yield ``{column: (values, codes)}`` for consecutive pieces of at most ``rows``
+        rows; codes: 0 ok, 1 empty, 2 unparseable, 3 short row."""
         cols = sorted(self.wanted)
+        reader = None
         try:
             import pyarrow as pa
             import pyarrow.csv as pacsv
 
-            table = pacsv.read_csv(
+            reader = pacsv.open_csv(
                 self.path,
-                read_options=pacsv.ReadOptions(encoding="utf-8"),
+                read_options=pacsv.ReadOptions(encoding="utf-8", block_size=_CSV_BLOCK),
                 parse_options=pacsv.ParseOptions(),
                 convert_options=pacsv.ConvertOptions(
                     include_columns=cols,
@@ -123,25 +150,52 @@ class _CsvFile:
                     strings_can_be_null=False,
                 ),
             )
-        except ImportError:  # pragma: no cover - pyarrow is a dependency
-            return self._parse_slow(cols)
         except Exception:  # noqa: BLE001 - text, short rows, odd quoting: lenient parser
-            return self._parse_slow(cols)
-        if table.num_rows == 0:
+            reader = None
+        total = 0
+        fast_done = False
+        if reader is not None:
+            try:
+                for rb in reader:
+                    for i0 in range(0, rb.num_rows, rows):
+                        sl = rb.slice(i0, rows)
+                        out = {}
+                        for c in cols:
+                            arr = sl.column(c)
+                            codes = np.where(
+                                arr.is_null().to_numpy(zero_copy_only=False), _EMPTY, _OK
+                            ).astype(np.int8)
+                            vals = arr.to_numpy(zero_copy_only=False).astype(np.float64)
+                            out[c] = (np.where(codes == _OK, vals, np.nan), codes)
+                        total += sl.num_rows
+                        yield out
+                fast_done = True
+            except Exception:  # noqa: BLE001 - the lenient parser goes on from this row
+                fast_done = False
+        if not fast_done:
+            for out in self._iter_slow(cols, rows, skip=total):
+                total += len(out[cols[0]][0])
+                yield out
+        if total == 0:
             raise LogError(f"empty log: {str(self.path)!r} has a header but no data rows")
-        out = {}
-        for c in cols:
-            arr = table.column(c)
-            codes = np.where(arr.is_null().to_numpy(zero_copy_only=False), _EMPTY, _OK)
-            vals = arr.to_numpy(zero_copy_only=False).astype(np.float64)
-            out[c] = (np.where(codes == _OK, vals, np.nan), codes.astype(np.int8))
-        return out
 
-    def _parse_slow(self, cols: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Row-by-row parser that records why each field is unusable."""
+    def _iter_slow(
+        self, cols: list[str], rows: int, skip: int
+    ) -> Iterator[dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """Row-by-row parser that records why each field is unusable (from data row
+        ``skip`` on: where pyarrow stopped)."""
         idx = {c: self.columns.index(c) for c in cols}
+
+        def flush(vals, codes):
+            return {
+                c: (np.array(vals[c], dtype=np.float64), np.array(codes[c], dtype=np.int8))
+                for c in cols
+            }
+
         vals: dict[str, list[float]] = {c: [] for c in cols}
         codes: dict[str, list[int]] = {c: [] for c in cols}
+        n = 0
+        seen = 0
         try:
             with self.path.open(newline="", encoding="utf-8-sig", errors="replace") as f:
                 reader = csv.reader(f)
@@ -149,6 +203,9 @@ class _CsvFile:
                 for row in reader:
                     if not row:
                         continue  # blank line: not a sample (as pyarrow)
+                    seen += 1
+                    if seen <= skip:
+                        continue
                     for c, i in idx.items():
                         if i >= len(row):
                             vals[c].append(math.nan)
@@ -165,14 +222,16 @@ class _CsvFile:
                         except ValueError:
                             vals[c].append(math.nan)
                             codes[c].append(_BAD_TEXT)
+                    n += 1
+                    if n == rows:
+                        yield flush(vals, codes)
+                        vals = {c: [] for c in cols}
+                        codes = {c: [] for c in cols}
+                        n = 0
         except (OSError, csv.Error) as err:
             raise LogError(f"cannot parse {str(self.path)!r}: {err}") from None
-        if not vals[cols[0]]:
-            raise LogError(f"empty log: {str(self.path)!r} has a header but no data rows")
-        return {
-            c: (np.array(vals[c], dtype=np.float64), np.array(codes[c], dtype=np.int8))
-            for c in cols
-        }
+        if n:
+            yield flush(vals, codes)
 
 
 class _CsvSet:
@@ -202,24 +261,414 @@ class _CsvSet:
         return f
 
 
-def _csv_stream(
-    files: _CsvSet,
-    f: _CsvFile,
-    col: str,
-    name: str,
-    unit: str,
-    scale: float,
-    gap: float,
-    report: ReadReport,
-) -> Stream:
-    t, _tcodes = f.get(files.time_column)
-    v, codes = f.get(col)
-    # a row whose time field is empty or garbage has t = NaN: rejected as a non-finite stamp
-    s, rep = clean(
-        name, unit, f"{f.path.name}:{col}", t, v * scale, gap_periods=gap, pre_rejected=_pre(codes)
+# --------------------------------------------------------------------------- streaming
+@dataclass
+class LogChunk:
+    """Samples of a log that became final, per stream (in time order; each stream's
+    pieces, concatenated over the chunks, are the whole-log stream of :func:`read_log`).
+
+    Attributes
+    ----------
+    samples : dict of str to (t, values, breaks)
+        New cleaned samples of each stream that has some: ``<wheel>.velocity`` or
+        ``<wheel>.angle`` (unwrapped [rad], ``breaks`` as :attr:`Stream.breaks`, else
+        None), ``<wheel>.input``, ``imu.accel_forward``, ``imu.accel.x`` ...
+    horizon : dict of str to float
+        Per stream: every later sample is stamped at or after this [s] (inf once the
+        stream is complete).
+    done : bool
+        The last chunk: every stream is complete.
+    """
+
+    samples: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]]
+    horizon: dict[str, float]
+    done: bool = False
+
+
+def _unwrapper(rep, w: WheelConfig, src: str, robot: RobotConfig) -> EncoderUnwrapper:
+    if src == "counts":
+        if robot.counts_per_rev is None:
+            raise LogError(
+                f"wheel {w.name!r}: the log gives counts but ROBOT.toml has no robot.counts_per_rev"
+            )
+        scale = w.sign * 2 * math.pi / robot.counts_per_rev
+        wrap = w.counts_wrap
+    else:
+        scale = float(w.sign)
+        wrap = w.position_wrap
+    return EncoderUnwrapper(
+        rep,
+        kind=src,
+        wrap=wrap,
+        scale=scale,
+        max_speed=robot.max_wheel_speed,
+        gap_periods=robot.log.gap_periods,
     )
-    report.streams[name] = rep
-    return s
+
+
+class _Streams:
+    """The cleaners (and encoder unwrappers) of a log's streams, and their output."""
+
+    def __init__(self, robot: RobotConfig):
+        self.robot = robot
+        self.report = ReadReport()
+        self.cleaners: dict[str, StreamCleaner] = {}
+        self.unwrap: dict[str, EncoderUnwrapper] = {}
+        self.fwd = f"imu.{robot.imu.forward_signal}"
+        self.fwd_sign = float(robot.imu.forward_sign)
+        self.fwd_source = ""
+        self._note_prefix: dict[str, list[np.ndarray]] = {}
+        self.out: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]] = {}
+
+    def add(self, name: str, unit: str, label: str, angle: tuple | None = None) -> None:
+        log = self.robot.log
+        c = StreamCleaner(
+            name, unit, label, gap_periods=log.gap_periods, reorder_window=log.reorder_window
+        )
+        self.cleaners[name] = c
+        self.report.streams[name] = c.report
+        if angle is not None:
+            self.unwrap[name] = _unwrapper(c.report, angle[0], angle[1], self.robot)
+        if name == self.fwd:
+            self.fwd_source = label + (" (x -1)" if self.fwd_sign < 0 else "")
+
+    def feed(self, name, t, v, pre, newest) -> None:
+        self.cleaners[name].add(t, v, pre, newest)
+
+    def release(self, names: Sequence[str], horizon: float) -> None:
+        for name in names:
+            t, v = self.cleaners[name].release(horizon)
+            self._emit(name, t, v)
+
+    def finish(self, names: Sequence[str]) -> None:
+        for name in names:
+            t, v = self.cleaners[name].finish()
+            self._emit(name, t, v)
+
+    def _put(self, name: str, t, v, b=None) -> None:
+        if len(t):
+            self.out.setdefault(name, []).append((t, v, b))
+
+    def _emit(self, name: str, t: np.ndarray, v: np.ndarray) -> None:
+        c = self.cleaners[name]
+        u = self.unwrap.get(name)
+        if u is not None:
+            if u.period is None and c.period is not None:
+                self._put(name, *u.set_period(c.period))
+            self._put(name, *u.add(t, v))
+            return
+        self._put(name, t, v)
+        if name == self.fwd:
+            self._put("imu.accel_forward", t, self.fwd_sign * v)
+        if name.startswith("imu.accel.") or name == self.fwd:
+            got = self._note_prefix.setdefault(name, [])
+            have = sum(len(x) for x in got) // 2
+            if have < PERIOD_INTERVALS + 1 and len(t):
+                k = PERIOD_INTERVALS + 1 - have
+                got += [t[:k].copy(), v[:k].copy()]
+
+    def horizon(self, name: str, src_horizon: float) -> float:
+        u = self.unwrap.get(name)
+        if u is not None and u._pending:
+            return min(src_horizon, float(u._pending[0][0][0]))
+        return src_horizon
+
+    def take(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+        out = {}
+        for name, parts in self.out.items():
+            t = _cat([p[0] for p in parts])
+            v = _cat([p[1] for p in parts])
+            b = None if parts[0][2] is None else _cat([p[2] for p in parts], bool)
+            out[name] = (t, v, b)
+        self.out = {}
+        return out
+
+    def check_and_note(self) -> None:
+        """At the end: every stream has data; the accelerometer sanity notes (on the
+        first PERIOD_INTERVALS + 1 samples of each axis)."""
+        for name, rep in self.report.streams.items():
+            if rep.used == 0:
+                why = ", ".join(f"{k}: {v}" for k, v in rep.rejected.items()) or "no samples"
+                raise LogError(
+                    f"empty log: stream {name!r} ({rep.source}) has no usable sample "
+                    f"({rep.read} read; {why})"
+                )
+        imu = self.robot.imu
+        pre = {k: (_cat(v[0::2]), _cat(v[1::2])) for k, v in self._note_prefix.items()}
+        axes = [f"imu.accel.{a}" for a in "xyz"]
+        if not all(a in self.cleaners for a in axes):
+            return
+        acc = [pre.get(a, (np.zeros(0), np.zeros(0))) for a in axes]
+        if len({len(a[0]) for a in acc}) == 1 and all(np.array_equal(acc[0][0], a[0]) for a in acc):
+            norm = float(np.median(np.sqrt(sum(a[1] ** 2 for a in acc))))
+            g = STANDARD_GRAVITY
+            if imu.gravity_included and not 0.7 * g < norm < 1.3 * g:
+                self.report.notes.append(
+                    f"accelerometer |a| median {norm:.2f} m/s^2: expected ~{g:.2f} with "
+                    "imu.gravity_included = true"
+                )
+            if not imu.gravity_included and 0.7 * g < norm < 1.3 * g:
+                self.report.notes.append(
+                    f"accelerometer |a| median {norm:.2f} m/s^2 looks like gravity is included, "
+                    "but imu.gravity_included = false"
+                )
+            med_fwd = float(np.median(np.abs(pre[self.fwd][1])))
+            if med_fwd > 0.5 * g:
+                self.report.notes.append(
+                    f"forward axis accel.{imu.forward_axis} has median |a| {med_fwd:.2f} m/s^2: "
+                    "it carries gravity; is imu.forward_axis right?"
+                )
+
+
+@dataclass
+class _WheelPlan:
+    name: str
+    speed_source: str
+    speed: str  # stream name: <w>.velocity or <w>.angle
+    input: str | None
+    input_unit: str = ""
+
+
+class _CsvSource:
+    """One CSV file: its rows in pieces, the newest stamp so far, its streams."""
+
+    def __init__(self, f: _CsvFile, streams: list[tuple[str, str, float]], rows: int, window):
+        self.f = f
+        self.label = str(f.path)
+        self.streams = streams  # (stream name, column, scale)
+        self.names = [s[0] for s in streams]
+        self.rows = rows
+        self.window = window
+        self.newest = -math.inf
+        self.horizon = -math.inf
+        self.done = False
+        self._it: Iterator | None = None
+
+    def step(self, st: _Streams) -> None:
+        if self._it is None:
+            self._it = self.f.iter_chunks(self.rows)
+        chunk = next(self._it, None)
+        if chunk is None:
+            self.done = True
+            self.horizon = math.inf
+            st.finish(self.names)
+            return
+        t = chunk[self.f.time_column][0]
+        run = np.maximum.accumulate(
+            np.concatenate([[self.newest], np.where(np.isfinite(t), t, -math.inf)])
+        )
+        newest = run[:-1]
+        self.newest = float(run[-1])
+        for name, col, scale in self.streams:
+            v, codes = chunk[col]
+            st.feed(name, t, v * scale, _pre(codes), newest)
+        self.horizon = self.newest - self.window
+        st.release(self.names, self.horizon)
+
+
+class LogReader:
+    """Read a log in bounded pieces: iterate to get :class:`LogChunk` s.
+
+    Parameters
+    ----------
+    paths : path or sequence of paths
+        CSV file(s) or one bag (as :func:`read_log`).
+    robot : RobotConfig
+    rows : int
+        Rows (CSV) or messages (bags) read at a time (> 0); the samples do not depend
+        on it.
+
+    Attributes (complete once iterated; ``wheels`` and ``time_origin_ns`` from the
+    first chunk on)
+    ----------
+    sources : list of str
+    report : ReadReport
+    time_origin_ns : int
+    wheels : dict of str to _WheelPlan
+        Per wheel: ``speed_source``, the stream names of its speed and input.
+    """
+
+    def __init__(
+        self,
+        paths: str | Path | Sequence[str | Path],
+        robot: RobotConfig,
+        *,
+        rows: int = CHUNK_ROWS,
+        kind: str | None = None,
+    ):
+        plist = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
+        if isinstance(rows, bool) or not isinstance(rows, int) or rows < 1:
+            raise ValueError(f"rows = {rows!r} must be a positive integer")
+        self.robot = robot
+        self.rows = rows
+        self.streams = _Streams(robot)
+        self.report = self.streams.report
+        self.time_origin_ns = 0
+        self.wheels: dict[str, _WheelPlan] = {}
+        self.sources = [str(p) for p in plist]
+        self._bag: _BagSource | None = None
+        self._csv: list[_CsvSource] = []
+        self._used = False
+        if kind is None:
+            kind = "csv" if plist and all(p.suffix.lower() == ".csv" for p in plist) else "bag"
+        if kind == "csv":
+            if not plist:
+                raise LogError("no CSV file given")
+            self._plan_csv(plist)
+        else:
+            if len(plist) != 1:
+                raise LogError("give one bag (directory, .mcap or .db3) or one or more .csv files")
+            self._bag = _BagSource(plist[0], robot, rows, self.streams)
+
+    # ------------------------------------------------------------------ CSV plan
+    def _plan_csv(self, plist: list[Path]) -> None:
+        robot = self.robot
+        files = _CsvSet(plist, robot.log.time_column)
+        plan = []
+        for w in robot.wheels:
+            avail = {
+                s: files.find(w.column(s)) is not None for s in ("velocity", "position", "counts")
+            }
+            src = _speed_source(w, avail, f"; the log has: {files.listing()}")
+            col = w.column(src)
+            f = files.require(col, f"wheel {w.name!r} {src}, wheels[].{src}_column")
+            fi = None
+            if robot.motor is not None:
+                kind = robot.motor.input
+                fi = files.require(
+                    w.column(kind),
+                    f"wheel {w.name!r} motor input, wheels[].{kind}_column "
+                    f"(motor.input = {kind!r})",
+                )
+            plan.append((w, src, f, fi))
+        imu = robot.imu
+        fwd = imu.forward_signal
+        ffwd = files.require(
+            imu.columns[fwd], f"forward accelerometer, imu.{fwd.replace('.', '_')}_column"
+        )
+        imu_files = {fwd: ffwd}
+        for sig in imu.columns:
+            if sig == fwd:
+                continue
+            fs = files.find(imu.columns[sig])
+            if fs is None and sig in imu.columns_explicit:
+                files.require(imu.columns[sig], f"imu.{sig.replace('.', '_')}_column")
+            if fs is not None:
+                fs.wanted.add(imu.columns[sig])
+                imu_files[sig] = fs
+        per_file: dict[int, list[tuple[str, str, float]]] = {id(f): [] for f in files.files}
+        st = self.streams
+        for w, src, f, fi in plan:
+            col = w.column(src)
+            if src == "velocity":
+                scale = w.sign / robot.wheel_radius if w.velocity_unit == "m/s" else float(w.sign)
+                name = f"{w.name}.velocity"
+                st.add(name, "rad/s", f"{f.path.name}:{col}")
+            else:
+                name, scale = f"{w.name}.angle", 1.0
+                st.add(name, src, f"{f.path.name}:{col}", angle=(w, src))
+            per_file[id(f)].append((name, col, scale))
+            inp = None
+            if fi is not None and robot.motor is not None:
+                kind = robot.motor.input
+                inp = f"{w.name}.input"
+                st.add(inp, robot.motor.input_unit, f"{fi.path.name}:{w.column(kind)}")
+                per_file[id(fi)].append((inp, w.column(kind), float(w.sign)))
+            self.wheels[w.name] = _WheelPlan(
+                w.name, src, name, inp, robot.motor.input_unit if inp else ""
+            )
+        for sig, fs in imu_files.items():
+            unit = "m/s^2" if sig.startswith("accel") else "rad/s"
+            col = imu.columns[sig]
+            st.add(f"imu.{sig}", unit, f"{fs.path.name}:{col}")
+            per_file[id(fs)].append((f"imu.{sig}", col, 1.0))
+        window = robot.log.reorder_window
+        self._csv = [_CsvSource(f, per_file[id(f)], self.rows, window) for f in files.files]
+
+    # ------------------------------------------------------------------ iteration
+    def __iter__(self) -> Iterator[LogChunk]:
+        if self._used:
+            raise RuntimeError("a LogReader is iterated once")
+        self._used = True
+        st = self.streams
+        if self._bag is not None:
+            bag = self._bag
+            with bag:
+                while not bag.done:
+                    bag.step()
+                    if bag.planned:
+                        self.wheels = bag.wheels
+                        self.time_origin_ns = bag.origin
+                        if bag.done:
+                            break
+                        yield self._chunk({n: bag.horizon for n in st.cleaners})
+        else:
+            srcs = self._csv
+            while True:
+                live = [s for s in srcs if not s.done]
+                if not live:
+                    break
+                s = min(live, key=lambda x: x.horizon)
+                s.step(st)
+                if any(not x.done for x in srcs):
+                    yield self._chunk({n: x.horizon for x in srcs for n in x.names})
+        st.check_and_note()
+        yield self._chunk({n: math.inf for n in st.cleaners}, done=True)
+
+    def _chunk(self, src_h: dict[str, float], done: bool = False) -> LogChunk:
+        st = self.streams
+        h = {n: st.horizon(n, hh) for n, hh in src_h.items()}
+        if st.fwd in h:
+            h["imu.accel_forward"] = h[st.fwd]
+        return LogChunk(st.take(), h, done)
+
+    def period(self, name: str) -> float | None:
+        """Median period [s] of a stream once known (None before)."""
+        if name == "imu.accel_forward":
+            name = self.streams.fwd
+        return self.streams.cleaners[name].period
+
+    def used(self, name: str) -> int:
+        """Samples of a stream released so far."""
+        if name == "imu.accel_forward":
+            name = self.streams.fwd
+        return self.streams.cleaners[name].report.used
+
+    def collect(self) -> LogData:
+        """Iterate to the end and return the whole-log :class:`LogData`."""
+        parts: dict[str, list] = {}
+        for ch in self:
+            for name, piece in ch.samples.items():
+                parts.setdefault(name, []).append(piece)
+        st = self.streams
+
+        def stream(name: str, unit: str, source: str) -> Stream:
+            ps = parts.get(name, [])
+            b = None
+            if name in st.unwrap:
+                b = _cat([p[2] for p in ps], bool)
+            return Stream(name, unit, _cat([p[0] for p in ps]), _cat([p[1] for p in ps]), source, b)
+
+        wheels: dict[str, WheelLog] = {}
+        for w in self.robot.wheels:
+            pl = self.wheels[w.name]
+            wl = WheelLog(w.name, pl.speed_source)
+            rep = self.report.streams[pl.speed]
+            if pl.speed_source == "velocity":
+                wl.velocity = stream(pl.speed, "rad/s", rep.source)
+            else:
+                wl.angle = stream(pl.speed, "rad", rep.source)
+            if pl.input is not None:
+                r = self.report.streams[pl.input]
+                wl.input = stream(pl.input, self.robot.motor.input_unit, r.source)
+                wl.input_unit = pl.input_unit
+            wheels[w.name] = wl
+        imu_streams = {}
+        for name, c in st.cleaners.items():
+            if name.startswith("imu."):
+                imu_streams[name[4:]] = stream(name, c.unit, c.source)
+        fwd = stream("imu.accel_forward", "m/s^2", st.fwd_source)
+        return LogData(self.sources, self.time_origin_ns, wheels, fwd, imu_streams, self.report)
 
 
 def _speed_source(w: WheelConfig, available: dict[str, bool], where: str) -> str:
@@ -255,148 +704,7 @@ def read_csv(paths: str | Path | Sequence[str | Path], robot: RobotConfig) -> Lo
         a column in several files, a needed stream with no usable sample.
     """
     plist = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
-    if not plist:
-        raise LogError("no CSV file given")
-    files = _CsvSet(plist, robot.log.time_column)
-    gap = robot.log.gap_periods
-    report = ReadReport()
-    wheels: dict[str, WheelLog] = {}
-    plan = []
-    for w in robot.wheels:
-        avail = {s: files.find(w.column(s)) is not None for s in ("velocity", "position", "counts")}
-        src = _speed_source(w, avail, f"; the log has: {files.listing()}")
-        col = w.column(src)
-        f = files.require(col, f"wheel {w.name!r} {src}, wheels[].{src}_column")
-        fi = None
-        if robot.motor is not None:
-            kind = robot.motor.input
-            fi = files.require(
-                w.column(kind),
-                f"wheel {w.name!r} motor input, wheels[].{kind}_column (motor.input = {kind!r})",
-            )
-        plan.append((w, src, f, fi))
-    imu = robot.imu
-    fwd = imu.forward_signal
-    ffwd = files.require(
-        imu.columns[fwd], f"forward accelerometer, imu.{fwd.replace('.', '_')}_column"
-    )
-    imu_files = {fwd: ffwd}
-    for sig in imu.columns:
-        if sig == fwd:
-            continue
-        fs = files.find(imu.columns[sig])
-        if fs is None and sig in imu.columns_explicit:
-            files.require(imu.columns[sig], f"imu.{sig.replace('.', '_')}_column")
-        if fs is not None:
-            fs.wanted.add(imu.columns[sig])
-            imu_files[sig] = fs
-
-    for w, src, f, fi in plan:
-        col = w.column(src)
-        wl = WheelLog(w.name, src)
-        if src == "velocity":
-            scale = w.sign / robot.wheel_radius if w.velocity_unit == "m/s" else float(w.sign)
-            wl.velocity = _csv_stream(
-                files, f, col, f"{w.name}.velocity", "rad/s", scale, gap, report
-            )
-        else:
-            raw = _csv_stream(files, f, col, f"{w.name}.angle", src, 1.0, gap, report)
-            wl.angle = _to_angle(raw, report.streams[raw.name], w, src, robot)
-        if fi is not None and robot.motor is not None:
-            kind = robot.motor.input
-            wl.input = _csv_stream(
-                files,
-                fi,
-                w.column(kind),
-                f"{w.name}.input",
-                robot.motor.input_unit,
-                float(w.sign),
-                gap,
-                report,
-            )
-            wl.input_unit = robot.motor.input_unit
-        wheels[w.name] = wl
-    imu_streams = {}
-    for sig, fs in imu_files.items():
-        unit = "m/s^2" if sig.startswith("accel") else "rad/s"
-        imu_streams[sig] = _csv_stream(
-            files, fs, imu.columns[sig], f"imu.{sig}", unit, 1.0, gap, report
-        )
-    log = _finish([str(p) for p in plist], 0, wheels, imu_streams, robot, report)
-    return log
-
-
-def _to_angle(
-    raw: Stream, rep: StreamReport, w: WheelConfig, src: str, robot: RobotConfig
-) -> Stream:
-    if src == "counts":
-        if robot.counts_per_rev is None:
-            raise LogError(
-                f"wheel {w.name!r}: the log gives counts but ROBOT.toml has no robot.counts_per_rev"
-            )
-        scale = w.sign * 2 * math.pi / robot.counts_per_rev
-        wrap = w.counts_wrap
-    else:
-        scale = float(w.sign)
-        wrap = w.position_wrap
-    return unwrap_encoder(
-        raw,
-        rep,
-        kind=src,
-        wrap=wrap,
-        scale=scale,
-        max_speed=robot.max_wheel_speed,
-        gap_periods=robot.log.gap_periods,
-    )
-
-
-def _finish(
-    sources: list[str],
-    origin_ns: int,
-    wheels: dict[str, WheelLog],
-    imu_streams: dict[str, Stream],
-    robot: RobotConfig,
-    report: ReadReport,
-) -> LogData:
-    """Check every needed stream has data; build accel_forward; sanity notes."""
-    for name, rep in report.streams.items():
-        if rep.used == 0:
-            why = ", ".join(f"{k}: {v}" for k, v in rep.rejected.items()) or "no samples"
-            raise LogError(
-                f"empty log: stream {name!r} ({rep.source}) has no usable sample "
-                f"({rep.read} read; {why})"
-            )
-    imu = robot.imu
-    raw = imu_streams[imu.forward_signal]
-    fwd = Stream(
-        "imu.accel_forward",
-        "m/s^2",
-        raw.t,
-        imu.forward_sign * raw.values,
-        raw.source + (" (x -1)" if imu.forward_sign < 0 else ""),
-    )
-    if all(f"accel.{a}" in imu_streams for a in "xyz"):
-        acc = [imu_streams[f"accel.{a}"] for a in "xyz"]
-        if len({len(a) for a in acc}) == 1 and all(np.array_equal(acc[0].t, a.t) for a in acc):
-            norm = float(np.median(np.sqrt(sum(a.values**2 for a in acc))))
-            g = STANDARD_GRAVITY
-            if imu.gravity_included and not 0.7 * g < norm < 1.3 * g:
-                report.notes.append(
-                    f"accelerometer |a| median {norm:.2f} m/s^2: expected ~{g:.2f} with "
-                    "imu.gravity_included = true"
-                )
-            if not imu.gravity_included and 0.7 * g < norm < 1.3 * g:
-                report.notes.append(
-                    f"accelerometer |a| median {norm:.2f} m/s^2 looks like gravity is included, "
-                    "but imu.gravity_included = false"
-                )
-            med_fwd = float(np.median(np.abs(raw.values)))
-            if med_fwd > 0.5 * g:
-                report.notes.append(
-                    f"forward axis accel.{imu.forward_axis} has median |a| {med_fwd:.2f} m/s^2: "
-                    "it carries gravity; is imu.forward_axis right?"
-                )
-    return LogData(sources, origin_ns, wheels, fwd, imu_streams, report)
+    return LogReader(plist, robot, kind="csv").collect()
 
 
 # --------------------------------------------------------------------------- bags
@@ -421,111 +729,327 @@ def _bag_kind(path: Path) -> str:
     return path.suffix
 
 
-def read_bag(path: str | Path, robot: RobotConfig) -> LogData:
-    """Read a ROS 2 bag.
+class _BagSource:
+    """One ROS 2 bag: batches of decoded messages, the prefix decisions, its streams."""
 
-    Parameters
-    ----------
-    path : str or Path
-        Bag directory (with ``metadata.yaml``), or a ``.mcap`` / ``.db3`` file.
-    robot : RobotConfig
-        Topics and joint names: ``wheels[].joint_topic``, ``wheels[].joint``,
-        ``wheels[].voltage_topic`` / ``current_topic``, ``imu.topic``.
+    def __init__(self, p: Path, robot: RobotConfig, rows: int, streams: _Streams):
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
 
-    Returns
-    -------
-    LogData
-        ``time_origin_ns`` is the earliest stamp used; ``t`` counts from it [s].
-
-    Raises
-    ------
-    LogError
-        Not a bag, empty, truncated or corrupt (with how far it got), missing topic
-        (named, with the bag's topics and types), wrong message type, missing joint
-        (named, with the joint names seen).
-    """
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    p = Path(path)
-    _bag_kind(p)
-    need: dict[str, str] = {}  # topic -> msgtype
-    what: dict[str, str] = {}
-    for w in robot.wheels:
-        need[w.joint_topic] = _JOINT_STATE
-        what[w.joint_topic] = "wheels[].joint_topic"
-        if robot.motor is not None and robot.motor.input in ("voltage", "current"):
-            topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
-            need[topic] = _FLOAT64
-            kind = robot.motor.input
-            what[topic] = f"wheel {w.name!r} {kind}, wheels[].{kind}_topic"
-    need[robot.imu.topic] = _IMU
-    what[robot.imu.topic] = "imu.topic"
-    joints: dict[str, list[str]] = {}
-    for w in robot.wheels:
-        joints.setdefault(w.joint_topic, []).append(w.joint)
-
-    try:
-        reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
-    except Exception as err:  # noqa: BLE001 - rosbags/mcap/sqlite raise many types
-        raise LogError(
-            f"cannot open bag {str(p)!r} (truncated or corrupt?): "
-            f"{type(err).__name__}: {err}{_hint(p)}"
-        ) from None
-    try:
-        topics = {c.topic: c.msgtype for c in reader.connections}
-        listing = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "no topics"
-        for topic, msgtype in need.items():
-            if topic not in topics:
-                raise LogError(f"missing topic {topic!r} ({what[topic]}); the bag has: {listing}")
-            if topics[topic] != msgtype:
-                raise LogError(f"topic {topic!r} is {topics[topic]}, expected {msgtype}")
-        deser = reader.deserialize
-
-        def fresh() -> dict[str, _TopicDecoder]:
-            return {t: _TopicDecoder(m, joints.get(t, []), deser) for t, m in need.items()}
-
-        decoders = None
-        files = _mcap_files(p, reader)
-        if files is not None:
-            decoders = fresh()
-            try:
-                for f in files:
-                    for raws, stamps in _mcap.iter_batches(f, set(need)):
-                        for topic, r in raws.items():
-                            decoders[topic].add(r, stamps[topic])
-            except Exception:  # noqa: BLE001 - anything odd: let rosbags read it (and judge)
-                decoders = None
-        if decoders is None:
-            decoders = fresh()
-            conns = [c for c in reader.connections if c.topic in need]
-            buf: dict[str, list[bytes]] = {t: [] for t in need}
-            rcv: dict[str, list[int]] = {t: [] for t in need}
-            count = 0
-            try:
-                for conn, ts, raw in reader.messages(connections=conns):
-                    buf[conn.topic].append(bytes(raw))
-                    rcv[conn.topic].append(ts)
-                    count += 1
-                    if count % _mcap.BATCH == 0:
-                        for t in need:
-                            decoders[t].add(buf[t], rcv[t])
-                            buf[t], rcv[t] = [], []
-            except Exception as err:  # noqa: BLE001
-                raise LogError(
-                    f"bag {str(p)!r} is truncated or corrupt: reading stopped after {count} "
-                    f"messages: {type(err).__name__}: {err}{_hint(p)}"
-                ) from None
-            for t in need:
-                decoders[t].add(buf[t], rcv[t])
-        decoded = {t: d.finish() for t, d in decoders.items()}
-        return _decode_bag(p, robot, decoded)
-    finally:
+        _bag_kind(p)
+        self.p = p
+        self.robot = robot
+        self.rows = rows
+        self.st = streams
+        need: dict[str, str] = {}  # topic -> msgtype
+        what: dict[str, str] = {}
+        for w in robot.wheels:
+            need[w.joint_topic] = _JOINT_STATE
+            what[w.joint_topic] = "wheels[].joint_topic"
+            if robot.motor is not None and robot.motor.input in ("voltage", "current"):
+                topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
+                need[topic] = _FLOAT64
+                kind = robot.motor.input
+                what[topic] = f"wheel {w.name!r} {kind}, wheels[].{kind}_topic"
+        need[robot.imu.topic] = _IMU
+        what[robot.imu.topic] = "imu.topic"
+        self.need = need
+        joints: dict[str, list[str]] = {}
+        for w in robot.wheels:
+            joints.setdefault(w.joint_topic, []).append(w.joint)
         try:
-            reader.close()
+            reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            reader.open()
+        except Exception as err:  # noqa: BLE001 - rosbags/mcap/sqlite raise many types
+            raise LogError(
+                f"cannot open bag {str(p)!r} (truncated or corrupt?): "
+                f"{type(err).__name__}: {err}{_hint(p)}"
+            ) from None
+        self.reader = reader
+        try:
+            topics = {c.topic: c.msgtype for c in reader.connections}
+            listing = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "no topics"
+            for topic, msgtype in need.items():
+                if topic not in topics:
+                    raise LogError(
+                        f"missing topic {topic!r} ({what[topic]}); the bag has: {listing}"
+                    )
+                if topics[topic] != msgtype:
+                    raise LogError(f"topic {topic!r} is {topics[topic]}, expected {msgtype}")
+        except BaseException:
+            self.close()
+            raise
+        deser = reader.deserialize
+        self.decoders = {t: _TopicDecoder(m, joints.get(t, []), deser) for t, m in need.items()}
+        self.planned = False
+        self.done = False
+        self.horizon = -math.inf
+        self.newest = -math.inf
+        self.origin = 0
+        self.wheels: dict[str, _WheelPlan] = {}
+        self._use_receive: dict[str, bool] = {}
+        self._prefix: list[dict[str, dict[str, Any]]] | None = []
+        self._n_prefix = 0
+        self._it = self._batches()
+
+    def __enter__(self) -> _BagSource:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        try:
+            self.reader.close()
         except Exception:  # noqa: BLE001,S110 - closing a broken bag must not mask the error
             pass
+
+    def _batches(self) -> Iterator[dict[str, tuple[list[bytes], Any]]]:
+        p, need = self.p, set(self.need)
+        files = _mcap_files(p, self.reader)
+        if files is not None:
+            try:
+                for f in files:
+                    _mcap.check(f)
+            except Exception:  # noqa: BLE001 - anything odd: let rosbags read it (and judge)
+                files = None
+        if files is not None:
+            yielded = False
+            try:
+                for f in files:
+                    for raws, stamps in _mcap.iter_batches(f, need, self.rows):
+                        yielded = True
+                        yield {t: (raws[t], stamps[t]) for t in raws}
+                return
+            except Exception as err:  # noqa: BLE001
+                if yielded:
+                    raise LogError(
+                        f"bag {str(p)!r} is truncated or corrupt: {type(err).__name__}: "
+                        f"{err}{_hint(p)}"
+                    ) from None
+        conns = [c for c in self.reader.connections if c.topic in need]
+        buf: dict[str, list[bytes]] = {t: [] for t in need}
+        rcv: dict[str, list[int]] = {t: [] for t in need}
+        count = 0
+        try:
+            for conn, ts, raw in self.reader.messages(connections=conns):
+                buf[conn.topic].append(bytes(raw))
+                rcv[conn.topic].append(ts)
+                count += 1
+                if count % self.rows == 0:
+                    out = {t: (buf[t], rcv[t]) for t in need if buf[t]}
+                    buf = {t: [] for t in need}
+                    rcv = {t: [] for t in need}
+                    yield out
+        except Exception as err:  # noqa: BLE001
+            raise LogError(
+                f"bag {str(p)!r} is truncated or corrupt: reading stopped after {count} "
+                f"messages: {type(err).__name__}: {err}{_hint(p)}"
+            ) from None
+        out = {t: (buf[t], rcv[t]) for t in need if buf[t]}
+        if out:
+            yield out
+
+    def step(self) -> None:
+        b = next(self._it, None)
+        if b is None:
+            for topic, d in self.decoders.items():
+                if not d.n:
+                    raise LogError(f"empty log: topic {topic!r} has no messages in {str(self.p)!r}")
+            if not self.planned:
+                self._plan(final=True)
+            self.done = True
+            self.horizon = math.inf
+            self.st.finish(list(self.st.cleaners))
+            return
+        parts = {t: self.decoders[t].decode(r, rc) for t, (r, rc) in b.items() if len(r)}
+        if not self.planned:
+            assert self._prefix is not None
+            self._prefix.append(parts)
+            self._n_prefix += sum(len(q["recv"]) for q in parts.values())
+            if self._n_prefix >= PREFIX_MESSAGES:
+                self._plan(final=False)
+            return
+        self._process(parts)
+
+    def _plan(self, final: bool) -> None:
+        """Decide stamps, origin and speed sources on the prefix; create the streams."""
+        robot, st = self.robot, self.st
+        assert self._prefix is not None
+        cat: dict[str, dict[str, np.ndarray]] = {}
+        for topic in self.need:
+            ps = [q[topic] for q in self._prefix if topic in q]
+            if ps:
+                cat[topic] = {k: np.concatenate([q[k] for q in ps]) for k in ps[0]}
+        # joints present, speed sources
+        by_topic: dict[str, list[WheelConfig]] = {}
+        for w in robot.wheels:
+            by_topic.setdefault(w.joint_topic, []).append(w)
+        plan: dict[str, str] = {}
+        for topic, ws in by_topic.items():
+            d = cat.get(topic)
+            for w in ws:
+                present = d is not None and d[f"{w.joint}\0present"].any()
+                if not present:
+                    if not final:
+                        return  # wait for the joint (the prefix grows)
+                    seen = ", ".join(sorted(self.decoders[topic].names_seen)) or "none"
+                    raise LogError(
+                        f"missing joint {w.joint!r} (wheel {w.name!r}, wheels[].joint) on "
+                        f"{topic!r}; joint names in the bag: {seen}"
+                    )
+                if w.speed_source == "counts":
+                    raise LogError(
+                        f"wheel {w.name!r}: speed_source = 'counts' is not available in a "
+                        "bag (JointState gives position, velocity)"
+                    )
+                assert d is not None
+                plan[w.name] = _speed_source(
+                    w,
+                    {
+                        "velocity": d[f"{w.joint}\0has_velocity"].any(),
+                        "position": d[f"{w.joint}\0has_position"].any(),
+                    },
+                    f" on {topic!r} joint {w.joint!r}",
+                )
+        # stamps
+        for topic, msgtype in self.need.items():
+            use_rc = msgtype == _FLOAT64 or robot.log.stamp == "receive"
+            d = cat.get(topic)
+            if not use_rc and d is not None:
+                ok = d["ok"]
+                if ok.any() and not d["stamp"][ok].any():
+                    self.st.report.notes.append(
+                        f"{topic}: header stamps are all zero; using the bag receive time"
+                    )
+                    use_rc = True
+            self._use_receive[topic] = use_rc
+        # origin: the earliest stamp of a decodable message in the prefix
+        firsts = []
+        for topic, d in cat.items():
+            ok = d["ok"]
+            if ok.any():
+                ns = d["recv"] if self._use_receive[topic] else d["stamp"]
+                firsts.append(int(ns[ok].min()))
+        if not firsts:
+            if not final:
+                return
+            raise LogError(f"corrupt bag {str(self.p)!r}: no message could be decoded")
+        self.origin = min(firsts)
+        # streams, in the order of the read report
+        imu_t = robot.imu.topic
+        for a in "xyz":
+            st.add(f"imu.accel.{a}", "m/s^2", f"{imu_t}.linear_acceleration.{a}")
+            st.add(f"imu.gyro.{a}", "rad/s", f"{imu_t}.angular_velocity.{a}")
+        unit_in = robot.motor.input_unit if robot.motor else ""
+        for topic, ws in by_topic.items():
+            for w in ws:
+                src = plan[w.name]
+                if src == "velocity":
+                    st.add(f"{w.name}.velocity", "rad/s", f"{topic}[{w.joint}].velocity")
+                else:
+                    st.add(
+                        f"{w.name}.angle",
+                        "position",
+                        f"{topic}[{w.joint}].position",
+                        angle=(w, "position"),
+                    )
+                if robot.motor is not None and robot.motor.input == "effort":
+                    st.add(f"{w.name}.input", unit_in, f"{topic}[{w.joint}].effort")
+        if robot.motor is not None and robot.motor.input in ("voltage", "current"):
+            for w in robot.wheels:
+                topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
+                st.add(f"{w.name}.input", unit_in, topic)
+        for w in robot.wheels:
+            src = plan[w.name]
+            self.wheels[w.name] = _WheelPlan(
+                w.name,
+                src,
+                f"{w.name}.{'velocity' if src == 'velocity' else 'angle'}",
+                f"{w.name}.input" if robot.motor is not None else None,
+                unit_in,
+            )
+        self._plan_of = plan
+        self.planned = True
+        prefix, self._prefix = self._prefix, None
+        for parts in prefix:
+            self._process(parts)
+
+    def _process(self, parts: dict[str, dict[str, Any]]) -> None:
+        """Feed one batch to the cleaners and release what became final."""
+        robot, st = self.robot, self.st
+        topics = list(parts)
+        if not topics:
+            return
+        ts = {}
+        for topic in topics:
+            d = parts[topic]
+            ns = d["recv"] if self._use_receive[topic] else d["stamp"]
+            ts[topic] = (ns - self.origin).astype(np.float64) * 1e-9
+        # newest stamp received before each message (all topics): the reorder rule
+        recv = np.concatenate([parts[t]["recv"] for t in topics])
+        tt = np.concatenate([np.where(parts[t]["ok"], ts[t], -math.inf) for t in topics])
+        order = np.argsort(recv, kind="stable")
+        sr = recv[order]
+        cm = np.maximum.accumulate(tt[order])
+        j = np.searchsorted(sr, sr, side="left") - 1
+        nb_sorted = np.maximum(np.where(j >= 0, cm[np.maximum(j, 0)], -math.inf), self.newest)
+        nb_all = np.empty(len(recv))
+        nb_all[order] = nb_sorted
+        self.newest = max(self.newest, float(cm[-1]))
+        nb = {}
+        off = 0
+        for t in topics:
+            n = len(parts[t]["recv"])
+            nb[t] = nb_all[off : off + n]
+            off += n
+        imu_t = robot.imu.topic
+        if imu_t in parts:
+            d = parts[imu_t]
+            bad = {UNDECODABLE: ~d["ok"]}
+            for k, a in enumerate("xyz"):
+                st.feed(f"imu.accel.{a}", ts[imu_t], d["accel"][:, k], bad, nb[imu_t])
+                st.feed(f"imu.gyro.{a}", ts[imu_t], d["gyro"][:, k], bad, nb[imu_t])
+        for w in robot.wheels:
+            topic = w.joint_topic
+            if topic in parts:
+                d = parts[topic]
+                src = self._plan_of[w.name]
+                pres = d[f"{w.joint}\0present"] | ~d["ok"]  # undecodable: may have carried it
+                fields = [src]
+                if robot.motor is not None and robot.motor.input == "effort":
+                    fields.append("effort")
+                for f in fields:
+                    pre = {
+                        UNDECODABLE: ~d["ok"][pres],
+                        FIELD_ABSENT: ~d[f"{w.joint}\0has_{f}"][pres],
+                    }
+                    vals = d[f"{w.joint}\0{f}"][pres]
+                    if f == "velocity":
+                        scale = (
+                            w.sign / robot.wheel_radius
+                            if w.velocity_unit == "m/s"
+                            else float(w.sign)
+                        )
+                        name = f"{w.name}.velocity"
+                    elif f == "effort":
+                        scale, name = float(w.sign), f"{w.name}.input"
+                    else:
+                        scale, name = 1.0, f"{w.name}.angle"
+                    st.feed(name, ts[topic][pres], vals * scale, pre, nb[topic][pres])
+            if robot.motor is not None and robot.motor.input in ("voltage", "current"):
+                topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
+                if topic in parts:
+                    d = parts[topic]
+                    st.feed(
+                        f"{w.name}.input",
+                        ts[topic],
+                        d["data"] * float(w.sign),
+                        {UNDECODABLE: ~d["ok"]},
+                        nb[topic],
+                    )
+        self.horizon = self.newest - robot.log.reorder_window
+        st.release(list(st.cleaners), self.horizon)
 
 
 def _mcap_files(p: Path, reader) -> list[Path] | None:
@@ -581,13 +1105,11 @@ class _TopicDecoder:
         self.msgtype = msgtype
         self.joints = list(joints)
         self.deser = deser
-        self.parts: list[dict[str, np.ndarray]] = []
         self.names_seen: set[str] = set()
         self.n = 0
 
-    def add(self, raws: list[bytes], recv_ns: Sequence[int] | np.ndarray) -> None:
-        if not len(raws):
-            return
+    def decode(self, raws: list[bytes], recv_ns: Sequence[int] | np.ndarray) -> dict[str, Any]:
+        """The numbers of one batch of raw messages (``recv`` [ns], ``ok``, fields)."""
         recv = np.asarray(recv_ns, dtype=np.int64)
         deser = self.deser
         if self.msgtype == _IMU:
@@ -628,164 +1150,37 @@ class _TopicDecoder:
                 ok[i] = True
             part = {"data": data, "ok": ok}
         part["recv"] = recv
-        self.parts.append(part)
         self.n += len(raws)
-
-    def finish(self) -> dict[str, Any]:
-        """The concatenated arrays (``n``, ``names_seen`` and the decoded fields)."""
-        out: dict[str, Any] = {"n": self.n, "names_seen": self.names_seen}
-        if self.parts:
-            for k in self.parts[0]:
-                out[k] = np.concatenate([q[k] for q in self.parts])
-        self.parts = []
-        return out
+        return part
 
 
-def _decode_bag(p, robot, dec) -> LogData:
-    report = ReadReport()
-    gap = robot.log.gap_periods
-    for topic, d in dec.items():
-        if not d["n"]:
-            raise LogError(f"empty log: topic {topic!r} has no messages in {str(p)!r}")
+def read_bag(path: str | Path, robot: RobotConfig) -> LogData:
+    """Read a ROS 2 bag.
 
-    def choose_stamps(topic: str, header_ns: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        rc = dec[topic]["recv"]
-        if robot.log.stamp == "receive":
-            return rc
-        if ok.any() and not header_ns[ok].any():
-            report.notes.append(f"{topic}: header stamps are all zero; using the bag receive time")
-            return rc
-        return header_ns
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory (with ``metadata.yaml``), or a ``.mcap`` / ``.db3`` file.
+    robot : RobotConfig
+        Topics and joint names: ``wheels[].joint_topic``, ``wheels[].joint``,
+        ``wheels[].voltage_topic`` / ``current_topic``, ``imu.topic``.
 
-    # ---- IMU
-    topic = robot.imu.topic
-    d = dec[topic]
-    stamp, accel, gyro, ok = d["stamp"], d["accel"], d["gyro"], d["ok"]
-    pending: list[tuple[str, str, str, np.ndarray, np.ndarray, dict]] = []
-    st = choose_stamps(topic, stamp, ok)
-    for k, a in enumerate("xyz"):
-        pending.append(
-            (
-                f"imu.accel.{a}",
-                "m/s^2",
-                f"{topic}.linear_acceleration.{a}",
-                st,
-                accel[:, k],
-                {UNDECODABLE: ~ok},
-            )
-        )
-        pending.append(
-            (
-                f"imu.gyro.{a}",
-                "rad/s",
-                f"{topic}.angular_velocity.{a}",
-                st,
-                gyro[:, k],
-                {UNDECODABLE: ~ok},
-            )
-        )
+    Returns
+    -------
+    LogData
+        ``time_origin_ns`` is the earliest stamp of the first :data:`PREFIX_MESSAGES`
+        messages; ``t`` counts from it [s].
 
-    # ---- joints
-    by_topic: dict[str, list[WheelConfig]] = {}
-    for w in robot.wheels:
-        by_topic.setdefault(w.joint_topic, []).append(w)
-    wheel_plan: dict[str, tuple[WheelConfig, str]] = {}
-    for topic, ws in by_topic.items():
-        d = dec[topic]
-        names_seen = d["names_seen"]
-        st = choose_stamps(topic, d["stamp"], d["ok"])
-        batch_ok = d["ok"]
-        for w in ws:
-            j = {k.split("\0", 1)[1]: v for k, v in d.items() if k.startswith(w.joint + "\0")}
-            if not j["present"].any():
-                seen = ", ".join(sorted(names_seen)) or "none"
-                raise LogError(
-                    f"missing joint {w.joint!r} (wheel {w.name!r}, wheels[].joint) on "
-                    f"{topic!r}; joint names in the bag: {seen}"
-                )
-            pres = j["present"] | ~batch_ok  # undecodable messages may have carried it: count
-            if w.speed_source == "counts":
-                raise LogError(
-                    f"wheel {w.name!r}: speed_source = 'counts' is not available in a "
-                    "bag (JointState gives position, velocity)"
-                )
-            src = _speed_source(
-                w,
-                {"velocity": j["has_velocity"].any(), "position": j["has_position"].any()},
-                f" on {topic!r} joint {w.joint!r}",
-            )
-            wheel_plan[w.name] = (w, src)
-            fields = [src]
-            if robot.motor is not None and robot.motor.input == "effort":
-                fields.append("effort")
-            for f in fields:
-                pre = {UNDECODABLE: ~batch_ok[pres], FIELD_ABSENT: ~j[f"has_{f}"][pres]}
-                suffix = {"position": "angle", "effort": "input"}.get(f, f)
-                sname = f"{w.name}.{suffix}"
-                pending.append((sname, f, f"{topic}[{w.joint}].{f}", st[pres], j[f][pres], pre))
-
-    # ---- Float64 inputs
-    if robot.motor is not None and robot.motor.input in ("voltage", "current"):
-        for w in robot.wheels:
-            topic = w.voltage_topic if robot.motor.input == "voltage" else w.current_topic
-            data, ok = dec[topic]["data"], dec[topic]["ok"]
-            pending.append(
-                (
-                    f"{w.name}.input",
-                    robot.motor.input,
-                    topic,
-                    dec[topic]["recv"],
-                    data,
-                    {UNDECODABLE: ~ok},
-                )
-            )
-
-    # ---- common time origin, cleaning
-    valid = [s[3][~s[5][UNDECODABLE]] for s in pending if (~s[5][UNDECODABLE]).any()]
-    if not valid:
-        raise LogError(f"corrupt bag {str(p)!r}: no message could be decoded")
-    origin = int(min(int(v.min()) for v in valid))
-    streams: dict[str, Stream] = {}
-    for name, unit, source, st_ns, vals, pre in pending:
-        t = (st_ns - origin).astype(np.float64) * 1e-9
-        scale, out_unit = 1.0, unit
-        wname = name.split(".")[0]
-        if wname in wheel_plan:
-            w, _src = wheel_plan[wname]
-            if name.endswith(".velocity"):
-                scale = w.sign / robot.wheel_radius if w.velocity_unit == "m/s" else float(w.sign)
-                out_unit = "rad/s"
-            elif name.endswith(".input"):
-                scale = float(w.sign)
-                out_unit = robot.motor.input_unit if robot.motor else unit
-            elif name.endswith(".angle"):
-                out_unit = "position"
-        s, rep = clean(name, out_unit, source, t, vals * scale, gap_periods=gap, pre_rejected=pre)
-        report.streams[name] = rep
-        streams[name] = s
-
-    wheels: dict[str, WheelLog] = {}
-    for w in robot.wheels:
-        _, src = wheel_plan[w.name]
-        wl = WheelLog(w.name, src)
-        if src == "velocity":
-            wl.velocity = streams[f"{w.name}.velocity"]
-        else:
-            key = f"{w.name}.angle"
-            wl.angle = _to_angle(streams[key], report.streams[key], w, "position", robot)
-        if robot.motor is not None:
-            wl.input = streams[f"{w.name}.input"]
-            wl.input_unit = robot.motor.input_unit
-        wheels[w.name] = wl
-    imu_streams = {k[4:]: v for k, v in streams.items() if k.startswith("imu.")}
-    return _finish([str(p)], origin, wheels, imu_streams, robot, report)
+    Raises
+    ------
+    LogError
+        Not a bag, empty, truncated or corrupt (with how far it got), missing topic
+        (named, with the bag's topics and types), wrong message type, missing joint
+        (named, with the joint names seen).
+    """
+    return LogReader(path, robot, kind="bag").collect()
 
 
 def read_log(paths: str | Path | Sequence[str | Path], robot: RobotConfig) -> LogData:
     """Read a log of either kind: ``.csv`` file(s) -> :func:`read_csv`, else :func:`read_bag`."""
-    plist = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(p) for p in paths]
-    if plist and all(p.suffix.lower() == ".csv" for p in plist):
-        return read_csv(plist, robot)
-    if len(plist) != 1:
-        raise LogError("give one bag (directory, .mcap or .db3) or one or more .csv files")
-    return read_bag(plist[0], robot)
+    return LogReader(paths, robot).collect()

@@ -21,6 +21,11 @@ Schema (every key except ``robot.wheel_radius`` and ``wheels[].name`` is optiona
     time_column = "time"       # CSV time column [s], default "time" (every CSV file has one)
     stamp = "header"           # bags: "header" (header.stamp, default) | "receive" (bag time)
     gap_periods = 3.0          # an interval > gap_periods x median period is a gap, (1, 1e6]
+    reorder_window = 1.0       # [s], [0, 3600], default 1: a sample stamped more than this
+                               #   before the newest stamp read before it from the same
+                               #   file or bag is rejected ("out of order beyond reorder
+                               #   window"); later ones are sorted in. Memory holds about
+                               #   this many seconds of samples (streamed analysis)
 
     [[wheels]]                 # one table per wheel, at least one
     name = "right"             # [A-Za-z0-9_-]+, unique                       REQUIRED
@@ -235,11 +240,21 @@ class LogConfig:
     gap_periods : float
         An interval longer than ``gap_periods`` x the stream's median period is a gap,
         reported with its start and end. (1, 1e6], default 3.
+    reorder_window : float
+        [s], [0, 3600], default 1. A sample stamped more than this before the newest
+        stamp read before it from the same source (the rows above it in its CSV file;
+        the messages of the bag received before it, all topics) is rejected, counted
+        as "out of order beyond reorder window"; a sample late by less is sorted in
+        (counted as corrected). The streaming reader releases a source's samples once
+        they are older than its newest stamp minus this window, so it holds about this
+        many seconds of samples. Raise it for a bag whose topics' stamps lag one
+        another by more.
     """
 
     time_column: str = "time"
     stamp: str = "header"
     gap_periods: float = 3.0
+    reorder_window: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -516,7 +531,7 @@ class RobotConfig:
 # --------------------------------------------------------------------------- parsing
 _TOP = ("robot", "log", "wheels", "imu", "calibration", "motor", "estimator")
 _ROBOT = ("name", "wheel_radius", "counts_per_rev", "max_wheel_speed")
-_LOG = ("time_column", "stamp", "gap_periods")
+_LOG = ("time_column", "stamp", "gap_periods", "reorder_window")
 _SIGNALS = ("position", "counts", "velocity", "voltage", "current", "effort")
 _WHEEL = (
     "name",
@@ -709,6 +724,7 @@ def parse_robot(data: Mapping[str, Any], source: str = "<dict>") -> RobotConfig:
         time_column=_string(log_t, "time_column", "log", "time"),
         stamp=_choice(log_t, "stamp", "log", ("header", "receive"), "header"),
         gap_periods=_number(log_t, "gap_periods", "log", 1.0, 1e6, 3.0, lo_open=True),  # type: ignore[arg-type]
+        reorder_window=_number(log_t, "reorder_window", "log", 0.0, 3600.0, 1.0),  # type: ignore[arg-type]
     )
 
     wheels_t = data.get("wheels")

@@ -29,9 +29,12 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "PERIOD_INTERVALS",
+    "EncoderUnwrapper",
     "LogData",
     "ReadReport",
     "Stream",
+    "StreamCleaner",
     "StreamReport",
     "WheelLog",
     "clean",
@@ -47,6 +50,11 @@ UNDECODABLE = "undecodable message"
 FIELD_ABSENT = "field absent in message"
 NONFINITE_VALUE = "non-finite value"
 DUPLICATE_STAMP = "duplicate stamp"
+OUT_OF_WINDOW = "out of order beyond reorder window"
+#: A stream's median period [s] (gap threshold, timeline step, estimator nominal step)
+#: is that of its first PERIOD_INTERVALS intervals: known after a bounded prefix when
+#: streaming, and the same in one pass.
+PERIOD_INTERVALS = 1000
 # Corrections (samples used after a fix).
 OUT_OF_ORDER = "out-of-order (sorted)"
 WRAP = "wrap-around (unwrapped)"
@@ -86,12 +94,16 @@ class Stream:
 
     @property
     def period(self) -> float:
-        """Median sampling period [s] (NaN with fewer than 2 samples)."""
+        """Median sampling period [s] of the first :data:`PERIOD_INTERVALS` intervals
+        (NaN with fewer than 2 samples)."""
         return _median_period(self.t)
 
 
 def _median_period(t: np.ndarray) -> float:
-    return float(np.median(np.diff(t))) if len(t) >= 2 else math.nan
+    """Median of the first :data:`PERIOD_INTERVALS` intervals (NaN with < 2 stamps)."""
+    if len(t) < 2:
+        return math.nan
+    return float(np.median(np.diff(t[: PERIOD_INTERVALS + 1])))
 
 
 @dataclass
@@ -243,6 +255,172 @@ class LogData:
     report: ReadReport
 
 
+def _concat(parts: list[np.ndarray], dtype=np.float64) -> np.ndarray:
+    if not parts:
+        return np.zeros(0, dtype=dtype)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+class StreamCleaner:
+    """:func:`clean`, incremental: feed samples in log order (:meth:`add`), take the
+    cleaned ones as soon as they are final (:meth:`release`), then :meth:`finish`.
+
+    The reorder buffer holds the samples not yet released: those at or after the
+    *horizon* the caller gives (``newest stamp read so far from the source −
+    reorder_window``, below which no further sample can be accepted). Memory is that
+    buffer plus the first :data:`PERIOD_INTERVALS` + 1 stamps (for the period), whatever
+    the length of the log. The result does not depend on how the samples are split into
+    calls: it is :func:`clean` of the whole stream.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        unit: str,
+        source: str,
+        *,
+        gap_periods: float,
+        reorder_window: float = math.inf,
+    ):
+        self.name, self.unit, self.source = name, unit, source
+        self.report = StreamReport(stream=name, source=source)
+        self.gap_periods = float(gap_periods)
+        self.window = float(reorder_window)
+        self._bt = np.zeros(0)
+        self._bv = np.zeros(0)
+        self._own_max = -math.inf  # newest stamp of this stream so far (kept samples)
+        self._prefix: list[np.ndarray] | None = []
+        self._n_prefix = 0
+        self._gap_last: float | None = None
+        self._intervals = PERIOD_INTERVALS
+        #: Median period [s] once known (after PERIOD_INTERVALS + 1 samples, or finish).
+        self.period: float | None = None
+
+    def add(
+        self,
+        t: np.ndarray,
+        values: np.ndarray,
+        pre_rejected: Mapping[str, np.ndarray] | None = None,
+        newest_before: np.ndarray | None = None,
+    ) -> None:
+        """Take the next samples (log order).
+
+        Parameters
+        ----------
+        t, values : ndarray, shape (n,)
+        pre_rejected : mapping of str to bool ndarray, optional
+            As :func:`clean`.
+        newest_before : ndarray, shape (n,), optional
+            Per sample, the newest stamp read before it from the same source (CSV
+            file, bag); a sample older than that by more than the reorder window is
+            rejected. Default: the newest stamp of this stream before it.
+        """
+        t = np.asarray(t, dtype=np.float64)
+        v = np.asarray(values, dtype=np.float64)
+        rep = self.report
+        rep.read += len(t)
+        if not len(t):
+            return
+        keep = np.ones(len(t), dtype=bool)
+
+        def reject(mask: np.ndarray, reason: str) -> None:
+            m = mask & keep
+            if m.any():
+                rep.rejected[reason] = rep.rejected.get(reason, 0) + int(m.sum())
+                keep[m] = False
+
+        reject(~np.isfinite(t), NONFINITE_STAMP)
+        for reason, mask in (pre_rejected or {}).items():
+            reject(np.asarray(mask, dtype=bool), reason)
+        reject(~np.isfinite(v), NONFINITE_VALUE)
+        if math.isfinite(self.window):
+            if newest_before is None:
+                tk = np.where(keep, t, -math.inf)
+                newest_before = np.maximum.accumulate(np.concatenate([[self._own_max], tk]))[:-1]
+            reject(t < np.asarray(newest_before, dtype=np.float64) - self.window, OUT_OF_WINDOW)
+        t, v = t[keep], v[keep]
+        if not len(t):
+            return
+        # out of order (within the window): stamped before a sample that came earlier
+        run = np.maximum.accumulate(np.concatenate([[self._own_max], t]))
+        n_late = int(np.count_nonzero(t < run[:-1]))
+        if n_late:
+            rep.corrected[OUT_OF_ORDER] = rep.corrected.get(OUT_OF_ORDER, 0) + n_late
+        self._own_max = float(run[-1])
+        self._bt = np.concatenate([self._bt, t]) if len(self._bt) else t
+        self._bv = np.concatenate([self._bv, v]) if len(self._bv) else v
+
+    def release(self, horizon: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """The cleaned samples stamped before ``horizon`` (no sample accepted later can
+        be before it), sorted, duplicates removed; they leave the buffer."""
+        bt, bv = self._bt, self._bv
+        if not len(bt):
+            return bt, bv
+        if horizon > self._own_max:  # everything (the usual case at the end)
+            out = np.ones(len(bt), dtype=bool)
+        else:
+            out = bt < horizon
+            if not out.any():
+                return bt[:0], bv[:0]
+        if out.all():
+            t, v = bt, bv
+            self._bt, self._bv = bt[:0], bv[:0]
+        else:
+            t, v = bt[out], bv[out]
+            self._bt, self._bv = bt[~out], bv[~out]
+        if len(t) > 1 and not np.all(t[1:] > t[:-1]):
+            order = np.argsort(t, kind="stable")
+            t, v = t[order], v[order]
+            dup = np.concatenate([[False], t[1:] == t[:-1]])
+            if dup.any():
+                rep = self.report
+                rep.rejected[DUPLICATE_STAMP] = rep.rejected.get(DUPLICATE_STAMP, 0) + int(
+                    dup.sum()
+                )
+                t, v = t[~dup], v[~dup]
+        self.report.used += len(t)
+        self._account(t)
+        return t, v
+
+    def _account(self, t: np.ndarray) -> None:
+        if self._prefix is not None:
+            if len(t):
+                self._prefix.append(t.copy())
+                self._n_prefix += len(t)
+            if self._n_prefix >= self._intervals + 1:
+                pt = _concat(self._prefix)
+                self._prefix = None
+                self._set_period(float(np.median(np.diff(pt[: self._intervals + 1]))))
+                self._gaps(pt)
+        elif self.period is not None:
+            self._gaps(t)
+
+    def _set_period(self, period: float) -> None:
+        self.period = period
+        self.report.period = period
+
+    def _gaps(self, t: np.ndarray) -> None:
+        if not len(t):
+            return
+        p = self.period
+        if p is not None and p > 0:
+            tt = t if self._gap_last is None else np.concatenate([[self._gap_last], t])
+            gi = np.flatnonzero(np.diff(tt) > self.gap_periods * p)
+            self.report.gaps += [(float(tt[i]), float(tt[i + 1])) for i in gi]
+        self._gap_last = float(t[-1])
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """Release the rest; the period is known after this."""
+        t, v = self.release(math.inf)
+        if self._prefix is not None:
+            pt = _concat(self._prefix)
+            self._prefix = None
+            self._set_period(_median_period(pt))
+            if len(pt) > 2 and self.period is not None and self.period > 0:
+                self._gaps(pt)
+        return t, v
+
+
 def clean(
     name: str,
     unit: str,
@@ -252,6 +430,8 @@ def clean(
     *,
     gap_periods: float,
     pre_rejected: Mapping[str, np.ndarray] | None = None,
+    reorder_window: float = math.inf,
+    newest_before: np.ndarray | None = None,
 ) -> tuple[Stream, StreamReport]:
     """Clean one stream (see the module docstring) and account for every sample.
 
@@ -259,67 +439,162 @@ def clean(
     ----------
     name, unit, source : str
     t : ndarray, shape (n,)
-        Stamps [s], any order, may be non-finite.
+        Stamps [s], in log order, may be non-finite.
     values : ndarray, shape (n,)
     gap_periods : float
         Gap threshold in median periods.
     pre_rejected : mapping of str to bool ndarray, optional
         Samples a reader already knows are bad, by reason (empty field, undecodable
         message, ...). Checked first, in mapping order.
+    reorder_window : float
+        [s]: a sample stamped more than this before the newest stamp read before it
+        (``newest_before``, default this stream's) is rejected
+        (:data:`OUT_OF_WINDOW`); later ones are sorted in. Default inf: every sample
+        is sorted in.
+    newest_before : ndarray, shape (n,), optional
+        See :meth:`StreamCleaner.add`.
 
     Returns
     -------
     Stream, StreamReport
     """
-    t = np.asarray(t, dtype=np.float64)
-    v = np.asarray(values, dtype=np.float64)
-    rep = StreamReport(stream=name, source=source, read=len(t))
-    keep = np.ones(len(t), dtype=bool)
-
-    def reject(mask: np.ndarray, reason: str) -> None:
-        m = mask & keep
-        if m.any():
-            rep.rejected[reason] = rep.rejected.get(reason, 0) + int(m.sum())
-            keep[m] = False
-
-    reject(~np.isfinite(t), NONFINITE_STAMP)
-    for reason, mask in (pre_rejected or {}).items():
-        reject(np.asarray(mask, dtype=bool), reason)
-    reject(~np.isfinite(v), NONFINITE_VALUE)
-    t, v = t[keep], v[keep]
-
-    # out of order: a sample stamped before one that came earlier in the log
-    if len(t) > 1:
-        late = t[1:] < np.maximum.accumulate(t[:-1])
-        n_late = int(late.sum())
-        if n_late:
-            rep.corrected[OUT_OF_ORDER] = n_late
-            order = np.argsort(t, kind="stable")
-            t, v = t[order], v[order]
-        dup = np.concatenate([[False], t[1:] == t[:-1]])
-        if dup.any():
-            rep.rejected[DUPLICATE_STAMP] = rep.rejected.get(DUPLICATE_STAMP, 0) + int(dup.sum())
-            t, v = t[~dup], v[~dup]
-
-    rep.used = len(t)
-    rep.period = _median_period(t)
-    if len(t) > 2 and rep.period > 0:
-        dt = np.diff(t)
-        gi = np.flatnonzero(dt > gap_periods * rep.period)
-        rep.gaps = [(float(t[i]), float(t[i + 1])) for i in gi]
-    return Stream(name, unit, t, v, source), rep
+    c = StreamCleaner(name, unit, source, gap_periods=gap_periods, reorder_window=reorder_window)
+    c.add(t, values, pre_rejected, newest_before)
+    ts, vs = c.finish()
+    return Stream(name, unit, ts, vs, source), c.report
 
 
-def _auto_modulus(x: np.ndarray, candidates: list[tuple[float, float, float]]) -> float | None:
-    """First modulus whose value range fits and that explains a jump > modulus/2."""
-    if len(x) < 2:
-        return None
-    lo, hi = float(x.min()), float(x.max())
-    big = float(np.max(np.abs(np.diff(x))))
-    for mod, rlo, rhi in candidates:
-        if lo >= rlo and hi <= rhi and big > mod / 2:
-            return mod
-    return None
+_POSITION_MODULI = [
+    (2 * math.pi, -math.pi - 1e-6, math.pi + 1e-6),
+    (2 * math.pi, -1e-6, 2 * math.pi + 1e-6),
+]
+_COUNTS_MODULI = [
+    (2.0**16, -(2.0**15), 2.0**16 - 1),
+    (2.0**32, -(2.0**31), 2.0**32 - 1),
+]
+
+
+class EncoderUnwrapper:
+    """:func:`unwrap_encoder`, incremental: :meth:`add` cleaned raw samples in time
+    order, get angle samples back (same results however the stream is split).
+
+    The samples are held until the stream's period is known (:meth:`set_period`: the
+    gap threshold of the breaks). ``wrap = "auto"`` decides the modulus causally: at
+    the first interval that jumps by more than half a candidate modulus while every
+    value so far lies in that candidate's range (a ±π or [0, 2π) wrapped angle; a 16-
+    or 32-bit counter), that candidate is taken for the rest of the stream; before it
+    no interval could have wrapped, so nothing is re-done.
+    """
+
+    def __init__(
+        self,
+        report: StreamReport,
+        *,
+        kind: str,
+        wrap: str | float,
+        scale: float,
+        max_speed: float,
+        gap_periods: float,
+    ):
+        self.report = report
+        self.kind = kind
+        self.scale = float(scale)
+        self.max_speed = float(max_speed)
+        self.gap_periods = float(gap_periods)
+        self.period: float | None = None
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
+        self._t_prev: float | None = None
+        self._x_prev = 0.0
+        self._x0 = 0.0
+        self._cum = 0.0
+        self._lo, self._hi = math.inf, -math.inf
+        if wrap == "auto":
+            self._cands = list(_POSITION_MODULI if kind == "position" else _COUNTS_MODULI)
+            self.mod: float | None = None
+            self._decided = False
+        elif wrap == "none":
+            self._cands, self.mod, self._decided = [], None, True
+        else:
+            self._cands, self.mod, self._decided = [], float(wrap), True
+
+    def set_period(self, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Set the stream's median period [s]; returns the output of the held samples."""
+        self.period = period
+        pend, self._pending = self._pending, []
+        if not pend:
+            return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
+        return self.add(_concat([p[0] for p in pend]), _concat([p[1] for p in pend]))
+
+    def add(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unwrap the next samples; returns (t, angle [rad], breaks) of those done."""
+        t = np.asarray(t, dtype=np.float64)
+        x = np.asarray(x, dtype=np.float64)
+        if self.period is None:
+            if len(t):
+                self._pending.append((t, x))
+            return t[:0], x[:0], np.zeros(0, dtype=bool)
+        n = len(t)
+        if not n:
+            return t, x, np.zeros(0, dtype=bool)
+        first = self._t_prev is None
+        if first:
+            self._x0 = float(x[0])
+            xx, tt = x, t
+        else:
+            xx = np.concatenate([[self._x_prev], x])
+            tt = np.concatenate([[self._t_prev], t])
+        d = np.diff(xx)
+        dt = np.diff(tt)
+        if not self._decided:
+            self._decide(xx, d)
+        rep = self.report
+        if self.mod is not None and len(d):
+            k = np.round(d / self.mod)
+            wrapped = k != 0
+            if wrapped.any():
+                rep.corrected[WRAP] = rep.corrected.get(WRAP, 0) + int(wrapped.sum())
+                d = d - k * self.mod
+        slack = 1.0 if self.kind == "counts" else 1e-9
+        reset = np.abs(d * self.scale) > self.max_speed * dt + abs(slack * self.scale)
+        brk = np.zeros(len(d), dtype=bool)
+        if reset.any():
+            rep.corrected[RESET] = rep.corrected.get(RESET, 0) + int(reset.sum())
+            rep.events += [("encoder reset", float(tt[i + 1])) for i in np.flatnonzero(reset)]
+            d = np.where(reset, 0.0, d)
+            brk |= reset
+        if self.period > 0:
+            brk |= dt > self.gap_periods * self.period
+        cum = np.cumsum(np.concatenate([[self._cum], d]))
+        self._cum = float(cum[-1])
+        self._t_prev, self._x_prev = float(t[-1]), float(x[-1])
+        if first:
+            angle = (self._x0 + cum) * self.scale
+            breaks = np.concatenate([[False], brk])
+        else:
+            angle = (self._x0 + cum[1:]) * self.scale
+            breaks = brk
+        return t, angle, breaks
+
+    def _decide(self, xx: np.ndarray, d: np.ndarray) -> None:
+        """Causal auto-modulus (class docstring); xx = previous value + this chunk."""
+        lo = np.minimum.accumulate(np.concatenate([[self._lo], xx]))[1:]
+        hi = np.maximum.accumulate(np.concatenate([[self._hi], xx]))[1:]
+        self._lo, self._hi = float(lo[-1]), float(hi[-1])
+        if not len(d):
+            return
+        best: tuple[int, float] | None = None
+        alive_any = False
+        for mod, rlo, rhi in self._cands:
+            alive = (lo[1:] >= rlo) & (hi[1:] <= rhi)  # values up to the interval's end
+            alive_any |= bool(alive[-1])
+            hit = np.flatnonzero(alive & (np.abs(d) > mod / 2))
+            if len(hit) and (best is None or hit[0] < best[0]):
+                best = (int(hit[0]), mod)
+        if best is not None:
+            self.mod, self._decided = best[1], True
+            self.report.notes.append(f"wrap period {best[1]:g} detected")
+        elif not alive_any:
+            self._decided = True  # no candidate's range holds any more: no modulus
 
 
 def unwrap_encoder(
@@ -343,7 +618,8 @@ def unwrap_encoder(
     kind : {"position", "counts"}
     wrap : "auto" | "none" | float
         Wrap period in the raw unit (rad or counts). auto: position ±π or [0, 2π)
-        wrapped; counts 16- or 32-bit (signed or unsigned).
+        wrapped; counts 16- or 32-bit (signed or unsigned), decided at the first
+        jump of more than half the modulus (:class:`EncoderUnwrapper`).
     scale : float
         Raw unit to rad, sign included (``sign`` for position, ``sign·2π/counts_per_rev``
         for counts).
@@ -357,54 +633,9 @@ def unwrap_encoder(
     Stream
         Angle [rad], with ``breaks`` set at resets and gaps.
     """
-    x = stream.values.astype(np.float64)
-    t = stream.t
-    n = len(x)
-    breaks = np.zeros(n, dtype=bool)
-    if n < 2:
-        return Stream(stream.name, "rad", t, x * scale, stream.source, breaks)
-    if wrap == "auto":
-        if kind == "position":
-            eps = 1e-6
-            mod = _auto_modulus(
-                x,
-                [
-                    (2 * math.pi, -math.pi - eps, math.pi + eps),
-                    (2 * math.pi, -eps, 2 * math.pi + eps),
-                ],
-            )
-        else:
-            mod = _auto_modulus(
-                x,
-                [
-                    (2.0**16, -(2.0**15), 2.0**16 - 1),
-                    (2.0**32, -(2.0**31), 2.0**32 - 1),
-                ],
-            )
-        if mod is not None:
-            report.notes.append(f"wrap period {mod:g} detected")
-    elif wrap == "none":
-        mod = None
-    else:
-        mod = float(wrap)
-    d = np.diff(x)
-    if mod is not None:
-        k = np.round(d / mod)
-        wrapped = k != 0
-        if wrapped.any():
-            report.corrected[WRAP] = report.corrected.get(WRAP, 0) + int(wrapped.sum())
-            d = d - k * mod
-    # reset: faster than the robot can turn (plus one count of slack for counters)
-    dt = np.diff(t)
-    slack = 1.0 if kind == "counts" else 1e-9
-    reset = np.abs(d * scale) > max_speed * dt + abs(slack * scale)
-    if reset.any():
-        report.corrected[RESET] = report.corrected.get(RESET, 0) + int(reset.sum())
-        report.events += [("encoder reset", float(t[i + 1])) for i in np.flatnonzero(reset)]
-        d = np.where(reset, 0.0, d)
-        breaks[1:] |= reset
-    period = _median_period(t)
-    if period > 0:
-        breaks[1:] |= dt > gap_periods * period
-    angle = (x[0] + np.concatenate([[0.0], np.cumsum(d)])) * scale
+    u = EncoderUnwrapper(
+        report, kind=kind, wrap=wrap, scale=scale, max_speed=max_speed, gap_periods=gap_periods
+    )
+    u.set_period(_median_period(stream.t))
+    t, angle, breaks = u.add(stream.t, stream.values)
     return Stream(stream.name, "rad", t, angle, stream.source, breaks)
