@@ -99,8 +99,9 @@ class _State:
     def take(self) -> tuple[dict[str, list[bytes]], dict[str, np.ndarray]]:
         raws = {k: v for k, v in self.batch.items() if v}
         st = {k: np.asarray(self.stamps[k], dtype=np.int64) for k in raws}
-        self.batch = {k: [] for k in self.batch}
-        self.stamps = {k: [] for k in self.stamps}
+        for k in self.batch:  # in place: a record walk holds these dicts
+            self.batch[k] = []
+            self.stamps[k] = []
         self.count = 0
         return raws, st
 
