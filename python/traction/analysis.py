@@ -57,7 +57,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,12 +65,19 @@ from typing import Any
 import numpy as np
 
 from traction.logs import (
+    CHUNK_ROWS,
+    PERIOD_INTERVALS,
     Event,
     LogData,
+    LogReader,
+    ReadReport,
     ResultsWriter,
     RobotConfig,
     RobotConfigError,
     Timeline,
+    TimelineBuilder,
+    TimelineInfo,
+    TimelinePiece,
     build_timeline,
     read_log,
 )
@@ -214,36 +221,63 @@ class Analysis:
     ----------
     sources : list of str
     robot : RobotConfig
-    log : LogData
-    timeline : Timeline
+    report : ReadReport
+        Every sample read, used or rejected with its reason.
+    time_origin_ns : int
+    timeline_info : TimelineInfo
+        The timeline's summary (steps, reference, period, placements, warnings).
     config : dict
         The native estimator configuration used (``RobotConfig.estimator_config()``).
     wheels : dict of str to WheelAnalysis
     outputs : dict of str to Path
-        Files written (empty until :func:`write_outputs`).
+        Files written (empty unless ``out_dir`` or :func:`write_outputs`).
     chunk_steps : int
         Timeline steps per chunk of the estimation and the writing.
+    nominal_dt : float
+        The estimator's nominal step [s] (of the first PERIOD_INTERVALS steps).
+
+    ``log`` and ``timeline`` (whole-log arrays) are those of an analysis of a
+    :class:`LogData`; for a streamed analysis of files they are read again on first
+    access (:func:`traction.logs.read_log`, :func:`traction.logs.build_timeline`: the
+    same samples and steps), convenient for tests and notebooks, not what the
+    command does.
     """
 
     sources: list[str]
     robot: RobotConfig
-    log: LogData
-    timeline: Timeline
+    report: ReadReport
+    time_origin_ns: int
+    timeline_info: TimelineInfo
     config: dict[str, Any]
     wheels: dict[str, WheelAnalysis]
     outputs: dict[str, Path] = field(default_factory=dict)
     chunk_steps: int = CHUNK_STEPS
     wheel_configs: dict[str, str] = field(default_factory=dict, repr=False)
+    nominal_dt: float = math.nan
+    rate: float | None = None
+    _input: Any = field(default=None, repr=False)
+    _log: LogData | None = field(default=None, repr=False)
+    _timeline: Timeline | None = field(default=None, repr=False)
+
+    @property
+    def log(self) -> LogData:
+        """The whole-log streams (read again for a streamed analysis)."""
+        if self._log is None:
+            self._log = read_log(self._input, self.robot)
+        return self._log
+
+    @property
+    def timeline(self) -> Timeline:
+        """The whole-log timeline (built again for a streamed analysis)."""
+        if self._timeline is None:
+            self._timeline = build_timeline(self.log, self.robot, rate=self.rate)
+        return self._timeline
 
     def iter_chunks(self, wheels: Sequence[str] | None = None):
-        """Yield ``(t, {wheel: estimates})`` for consecutive chunks of the timeline.
-
-        The estimates are those of :attr:`WheelAnalysis.estimates` (column dict of
-        :data:`COLUMNS`) for the chunk's steps, from a native streaming estimator per
-        wheel (a fresh one per call of this method), or sliced from the whole-log
-        estimates when they are already in memory. An empty timeline yields one
-        empty chunk.
-        """
+        """Yield ``(t, {wheel: estimates})`` for consecutive chunks of the whole-log
+        :attr:`timeline` (materialised), from a native streaming estimator per wheel
+        (a fresh one per call of this method), or sliced from the whole-log estimates
+        when they are already in memory. An empty timeline yields one empty chunk."""
         names = list(self.wheels) if wheels is None else list(wheels)
         tl = self.timeline
         n = len(tl.t)
@@ -251,7 +285,7 @@ class Analysis:
             w: (
                 None
                 if self.wheels[w].has_estimates
-                else _chunk_runner(self.wheel_configs[w], tl, w, self.robot.source)
+                else _chunk_runner(self.wheel_configs[w], tl, w, self.robot.source, self.nominal_dt)
             )
             for w in names
         }
@@ -269,7 +303,7 @@ class Analysis:
 
     @property
     def t(self) -> np.ndarray:
-        """Timeline [s] since ``log.time_origin_ns``."""
+        """Timeline [s] since ``time_origin_ns`` (:attr:`timeline`)."""
         return self.timeline.t
 
     @property
@@ -279,19 +313,19 @@ class Analysis:
 
     def report_dict(self) -> dict[str, Any]:
         """JSON-friendly record of the read, the timeline, the configuration, the events."""
-        tl = self.timeline
+        tl = self.timeline_info
         return {
             "sources": self.sources,
             "robot": {"name": self.robot.name, "source": self.robot.source},
             "estimator_config": self.config,
-            "time_origin_ns": int(self.log.time_origin_ns),
-            "read_report": self.log.report.to_dict(),
+            "time_origin_ns": int(self.time_origin_ns),
+            "read_report": self.report.to_dict(),
             "timeline": {
-                "steps": len(tl.t),
+                "steps": tl.steps,
                 "reference": tl.reference,
                 "period": tl.period,
-                "start": float(tl.t[0]) if len(tl.t) else None,
-                "end": float(tl.t[-1]) if len(tl.t) else None,
+                "start": tl.start,
+                "end": tl.end,
                 "wheels": {
                     w.name: {
                         "measurements": w.measurements,
@@ -317,8 +351,8 @@ class Analysis:
 
     def summary(self) -> str:
         """The terminal summary: read report, timeline, model, events per wheel, outputs."""
-        rep = self.log.report
-        tl = self.timeline
+        rep = self.report
+        tl = self.timeline_info
         lines = [f"log: {', '.join(self.sources)}"]
         m = self.config.get("model")
         model = (
@@ -343,8 +377,8 @@ class Analysis:
         )
         lines.append("")
         lines.append(tl.summary())
-        if len(tl.t):
-            lines.append(f"  time span {tl.t[0]:.3f} .. {tl.t[-1]:.3f} s")
+        if tl.steps:
+            lines.append(f"  time span {tl.start:.3f} .. {tl.end:.3f} s")
         lines.append("")
         acc = self.config.get("accel", {})
         tau = acc.get("aiding_time_constant", 0.0)
@@ -485,51 +519,82 @@ def find_events(t: np.ndarray, state: np.ndarray, alpha: np.ndarray) -> list[Eve
 
 
 class _Decimator:
-    """:func:`_decimate` of a series fed chunk by chunk: the same points, with memory
-    bounded by the output (~:data:`_MAX_POINTS`) plus one chunk."""
+    """Min/max decimation of a series fed chunk by chunk, of unknown length, to at most
+    about :data:`_MAX_POINTS` points: the series is cut into buckets of ``bucket``
+    consecutive samples and of each bucket the samples with the smallest and the largest
+    value of each column are kept (peaks survive); when more than ``_MAX_POINTS`` are
+    kept the bucket doubles and the kept points are merged pairwise (the min/max of two
+    buckets is among their kept points). Of the last, unfinished bucket the result has its
+    min/max and its last sample. The result does not depend on how the series is split
+    into chunks; memory is the kept points plus one bucket."""
 
-    def __init__(self, n: int, ncols: int):
-        self.keep_all = n <= _MAX_POINTS
-        self.bucket = 1 if self.keep_all else int(math.ceil(n / (_MAX_POINTS / 2)))
-        self.m = (n // self.bucket) * self.bucket
-        self.pos = 0  # global index of the first buffered sample
-        self.buf: list[np.ndarray] = [np.zeros(0) for _ in range(ncols + 1)]
-        self.out: list[list[np.ndarray]] = [[] for _ in range(ncols + 1)]
+    def __init__(self, ncols: int, max_points: int | None = None):
+        self.max_points = _MAX_POINTS if max_points is None else int(max_points)
+        self.bucket = 1
+        self.n = 0  # samples fed
+        empty = [np.zeros(0) for _ in range(ncols + 1)]
+        self.kept, self.kept_i = list(empty), np.zeros(0, dtype=np.int64)
+        self.part, self.part_i = list(empty), np.zeros(0, dtype=np.int64)
 
     def feed(self, t: np.ndarray, *ys: np.ndarray) -> None:
-        cols = (t, *ys)
-        if self.keep_all or self.pos >= self.m:
-            for o, c in zip(self.out, cols, strict=True):
-                o.append(np.asarray(c, dtype=float).copy())
+        cols = [np.asarray(c, dtype=float) for c in (t, *ys)]
+        m = len(cols[0])
+        if not m:
             return
-        self.buf = [
-            np.concatenate([b, np.asarray(c, dtype=float)])
-            for b, c in zip(self.buf, cols, strict=True)
+        self.part = [np.concatenate([p, c]) for p, c in zip(self.part, cols, strict=True)]
+        self.part_i = np.concatenate([self.part_i, np.arange(self.n, self.n + m)])
+        self.n += m
+        self._close()
+        while len(self.kept_i) > self.max_points:
+            self.bucket *= 2
+            self.part = [np.concatenate([k, p]) for k, p in zip(self.kept, self.part, strict=True)]
+            self.part_i = np.concatenate([self.kept_i, self.part_i])
+            self.kept = [c[:0] for c in self.kept]
+            self.kept_i = self.kept_i[:0]
+            self._close()
+
+    def _close(self) -> None:
+        """Move the points of the complete buckets, decimated, from part to kept."""
+        b = self.bucket
+        k = int(np.searchsorted(self.part_i, (self.n // b) * b))
+        if not k:
+            return
+        ids = self.part_i[:k] // b
+        sel = _minmax_select([c[:k] for c in self.part[1:]], ids)
+        self.kept = [
+            np.concatenate([o, c[:k][sel]]) for o, c in zip(self.kept, self.part, strict=True)
         ]
-        nb = min(len(self.buf[0]) // self.bucket, (self.m - self.pos) // self.bucket)
-        if nb:
-            k = nb * self.bucket
-            sel: set[int] = set()
-            base = np.arange(0, k, self.bucket)
-            for y in self.buf[1:]:
-                blocks = y[:k].reshape(-1, self.bucket)
-                ok = ~np.all(np.isnan(blocks), axis=1)
-                lo = np.where(np.isnan(blocks), np.inf, blocks)
-                hi = np.where(np.isnan(blocks), -np.inf, blocks)
-                sel.update((base[ok] + np.argmin(lo[ok], axis=1)).tolist())
-                sel.update((base[ok] + np.argmax(hi[ok], axis=1)).tolist())
-            idx = np.array(sorted(sel), dtype=np.int64)
-            for o, b in zip(self.out, self.buf, strict=True):
-                o.append(b[idx])
-            self.buf = [b[k:] for b in self.buf]
-            self.pos += k
-        if self.pos >= self.m:  # the rest is the tail: every sample is kept
-            for o, b in zip(self.out, self.buf, strict=True):
-                o.append(b)
-            self.buf = [b[:0] for b in self.buf]
+        self.kept_i = np.concatenate([self.kept_i, self.part_i[:k][sel]])
+        self.part = [c[k:] for c in self.part]
+        self.part_i = self.part_i[k:]
 
     def result(self) -> tuple[np.ndarray, ...]:
-        return tuple(np.concatenate(o) if o else np.zeros(0) for o in self.out)
+        """The kept points, then of the open bucket its min/max and its last sample."""
+        m = len(self.part_i)
+        if not m:
+            return tuple(self.kept)
+        sel = np.union1d(_minmax_select(self.part[1:], np.zeros(m, dtype=np.int64)), [m - 1])
+        return tuple(np.concatenate([k, p[sel]]) for k, p in zip(self.kept, self.part, strict=True))
+
+
+def _minmax_select(ys: list[np.ndarray], ids: np.ndarray) -> np.ndarray:
+    """Sorted indices of the first min and the first max of each column per group
+    (``ids`` non-decreasing); groups where a column is all NaN give none for it."""
+    if not len(ids):
+        return np.zeros(0, dtype=np.int64)
+    idx = []
+    starts = np.flatnonzero(np.concatenate([[True], ids[1:] != ids[:-1]]))
+    for y in ys:
+        nan = np.isnan(y)
+        allnan = np.logical_and.reduceat(nan, starts)
+        for fill, sign in ((np.inf, 1.0), (-np.inf, -1.0)):
+            key = sign * np.where(nan, fill, y)
+            order = np.lexsort((key, ids))
+            firsts = order[
+                np.flatnonzero(np.concatenate([[True], ids[order][1:] != ids[order][:-1]]))
+            ]
+            idx.append(firsts[~allnan])
+    return np.unique(np.concatenate(idx))
 
 
 def _probe_config(cfg: dict[str, Any], source: str) -> dict[str, Any]:
@@ -584,18 +649,17 @@ def check_estimator_config(robot: RobotConfig) -> dict[str, Any]:
 
 
 def _wheel_config(
-    cfg: dict[str, Any], tl: Timeline, wheel: str, radius: float
+    cfg: dict[str, Any], first: tuple[float, float] | None, radius: float
 ) -> tuple[str, float, str]:
-    """(estimator JSON, v̂(0) [m/s], where v̂(0) came from) for one wheel."""
+    """(estimator JSON, v̂(0) [m/s], where v̂(0) came from) for one wheel; ``first`` is
+    its first speed measurement on the timeline (t, ω)."""
     acc = dict(cfg.get("accel", {}))
     v0 = acc.get("initial_velocity", 0.0)
     origin = "config"
     if v0 == FROM_WHEELS:
-        om = tl.wheels[wheel].omega_meas
-        ok = np.flatnonzero(np.isfinite(om))
-        if len(ok):
-            v0 = float(om[ok[0]]) * radius
-            origin = f"wheels: first speed sample, t = {tl.t[ok[0]]:.3f} s"
+        if first is not None:
+            v0 = float(first[1]) * radius
+            origin = f"wheels: first speed sample, t = {first[0]:.3f} s"
         else:
             v0, origin = 0.0, "wheels: no speed sample, 0"
         acc["initial_velocity"] = v0
@@ -603,51 +667,150 @@ def _wheel_config(
     return json.dumps(out, sort_keys=True), float(v0), origin
 
 
-def _chunk_runner(cfg_json: str, tl: Timeline, wheel: str, source: str):
-    """A function (i0, i1) -> the estimates of steps i0..i1 of one wheel; call it on
-    consecutive ranges (the native estimator's state carries over)."""
+def _estimator(cfg_json: str, dt: float, source: str):
     from traction import _native
 
-    tw = tl.wheels[wheel]
     try:
-        est = _native.Estimator(cfg_json, _native.Estimator.nominal_dt(tl.t))
+        return _native.Estimator(cfg_json, dt)
     except ValueError as err:
         raise RobotConfigError(f"{source}: estimator: {err}") from None
 
+
+def _run_chunk(est, source: str, t, om, u, acc) -> dict[str, np.ndarray]:
+    try:
+        e = est.run(t, om, u, acc)
+    except ValueError as err:
+        raise RobotConfigError(f"{source}: estimator: {err}") from None
+    return {
+        "omega_meas": om,
+        "omega_hat": e["omega_hat"],
+        "v_over_r": e["ground_speed"],
+        "alpha": e["alpha"],
+        "alpha_dot": e["alpha_dot"],
+        "state": e["state"].astype(np.uint8),
+        "flags": e["flags"].astype(np.uint32),
+        "input": u,
+        "disturbance": e["disturbance"],
+        "accel": e["accel"],
+        "velocity": e["velocity"],
+    }
+
+
+def _nominal_dt(grid_prefix: np.ndarray) -> float:
+    """The estimator's nominal step: of the first PERIOD_INTERVALS steps."""
+    from traction import _native
+
+    return float(
+        _native.Estimator.nominal_dt(np.ascontiguousarray(grid_prefix[: PERIOD_INTERVALS + 1]))
+    )
+
+
+def _chunk_runner(cfg_json: str, tl: Timeline, wheel: str, source: str, dt: float | None = None):
+    """A function (i0, i1) -> the estimates of steps i0..i1 of one wheel of a whole-log
+    timeline; call it on consecutive ranges (the native estimator's state carries over)."""
+    tw = tl.wheels[wheel]
+    est = _estimator(
+        cfg_json, _nominal_dt(tl.t) if dt is None or not math.isfinite(dt) else dt, source
+    )
+
     def run(i0: int, i1: int) -> dict[str, np.ndarray]:
         sl = slice(i0, i1)
-        om, u = tw.omega_meas[sl], tw.u[sl]
-        try:
-            e = est.run(tl.t[sl], om, u, tl.accel_forward[sl])
-        except ValueError as err:
-            raise RobotConfigError(f"{source}: estimator: {err}") from None
-        return {
-            "omega_meas": om,
-            "omega_hat": e["omega_hat"],
-            "v_over_r": e["ground_speed"],
-            "alpha": e["alpha"],
-            "alpha_dot": e["alpha_dot"],
-            "state": e["state"].astype(np.uint8),
-            "flags": e["flags"].astype(np.uint32),
-            "input": u,
-            "disturbance": e["disturbance"],
-            "accel": e["accel"],
-            "velocity": e["velocity"],
-        }
+        return _run_chunk(est, source, tl.t[sl], tw.omega_meas[sl], tw.u[sl], tl.accel_forward[sl])
 
     return run
 
 
-def _whole(cfg_json: str, tl: Timeline, wheel: str, source: str, chunk: int):
+def _whole(a: Analysis, wheel: str):
     """A function computing one wheel's whole-log estimates (chunk by chunk, joined)."""
 
     def compute() -> dict[str, np.ndarray]:
-        run = _chunk_runner(cfg_json, tl, wheel, source)
+        tl = a.timeline
+        run = _chunk_runner(a.wheel_configs[wheel], tl, wheel, a.robot.source, a.nominal_dt)
         n = len(tl.t)
-        parts = [run(i0, min(i0 + chunk, n)) for i0 in range(0, max(n, 1), chunk)]
-        return {c: np.concatenate([p[c] for p in parts]) for c in parts[0]}
+        c = max(int(a.chunk_steps), 1)
+        parts = [run(i0, min(i0 + c, n)) for i0 in range(0, max(n, 1), c)]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     return compute
+
+
+def _pieces_of(tl: Timeline) -> Iterator[TimelinePiece]:
+    """A whole-log timeline as one piece."""
+    yield TimelinePiece(
+        tl.t,
+        tl.accel_forward,
+        {w: (tw.omega_meas, tw.u) for w, tw in tl.wheels.items()},
+    )
+
+
+class _Rechunk:
+    """Timeline pieces of any size -> chunks of exactly ``size`` steps (the last shorter)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.buf: list[TimelinePiece] = []
+        self.n = 0
+
+    def put(self, p: TimelinePiece) -> Iterator[TimelinePiece]:
+        if len(p.t):
+            self.buf.append(p)
+            self.n += len(p.t)
+        while self.n >= self.size:
+            yield self._take(self.size)
+
+    def flush(self) -> Iterator[TimelinePiece]:
+        while self.n:
+            yield self._take(min(self.n, self.size))
+
+    def _take(self, k: int) -> TimelinePiece:
+        b = self.buf
+        if len(b) == 1 and len(b[0].t) == k:
+            self.buf, self.n = [], 0
+            return b[0]
+        t = np.concatenate([q.t for q in b])
+        a = np.concatenate([q.accel_forward for q in b])
+        ws = {
+            w: tuple(np.concatenate([q.wheels[w][i] for q in b]) for i in (0, 1))
+            for w in b[0].wheels
+        }
+        rest = TimelinePiece(t[k:], a[k:], {w: (x[0][k:], x[1][k:]) for w, x in ws.items()})
+        self.buf = [rest] if len(rest.t) else []
+        self.n = len(rest.t)
+        return TimelinePiece(t[:k], a[:k], {w: (x[0][:k], x[1][:k]) for w, x in ws.items()})
+
+
+class _WheelStats:
+    """What the analysis keeps of one wheel's estimates: events, peaks, flags, plots."""
+
+    def __init__(self) -> None:
+        self.events = _EventFinder()
+        self.pure = _Runs()
+        self.peak = math.nan
+        self.flags = dict.fromkeys((nm for nm, _ in FLAG_NAMES), 0)
+        self.speed, self.slip, self.state, self.meas = (
+            _Decimator(2),
+            _Decimator(2),
+            _Decimator(1),
+            _Decimator(1),
+        )
+        self.steps = 0
+
+    def feed(self, t: np.ndarray, e: dict[str, np.ndarray]) -> None:
+        st = e["state"]
+        self.steps += len(t)
+        self.events.feed(t, st, e["alpha"])
+        self.pure.feed(t, st == 2, np.full(len(st), math.nan), st == 2)
+        m = _nanmax_abs(e["alpha"])
+        if not math.isnan(m) and (math.isnan(self.peak) or m > self.peak):
+            self.peak = m
+        f = e["flags"].astype(np.int64)
+        for nm, bit in FLAG_NAMES:
+            self.flags[nm] += int(np.count_nonzero(f & bit))
+        self.speed.feed(t, e["omega_hat"], e["v_over_r"])
+        self.slip.feed(t, e["alpha"], e["alpha_dot"])
+        self.state.feed(t, st.astype(float))
+        ok = np.isfinite(e["omega_meas"])
+        self.meas.feed(t[ok], e["omega_meas"][ok])
 
 
 def analyze(
@@ -656,13 +819,19 @@ def analyze(
     *,
     rate: float | None = None,
     chunk_steps: int = CHUNK_STEPS,
+    out_dir: str | os.PathLike | None = None,
+    plots: bool = True,
+    read_rows: int | None = None,
 ) -> Analysis:
-    """Run the analysis of a log (nothing written): events and statistics per wheel.
+    """Run the analysis of a log: events and statistics per wheel, and with ``out_dir``
+    the output files, in one streamed pass.
 
-    The estimator runs over the timeline in chunks of ``chunk_steps`` steps (module
-    docstring: what stays in memory); the per-step estimates are not kept
-    (:attr:`WheelAnalysis.estimates` recomputes them on access,
-    :func:`write_outputs` streams them to the files).
+    A log given as files is read, fused and estimated in bounded pieces
+    (:class:`traction.logs.LogReader`, :class:`traction.logs.TimelineBuilder`, the native
+    estimator in chunks of ``chunk_steps`` steps): memory does not grow with the log
+    (module docstring). A :class:`LogData` is fused in one pass
+    (:func:`traction.logs.build_timeline`) and then estimated in chunks; the results
+    are the same.
 
     Parameters
     ----------
@@ -673,6 +842,13 @@ def analyze(
         Uniform timeline rate [Hz]; default the fastest stream's stamps.
     chunk_steps : int
         Timeline steps per chunk (> 0). The results do not depend on it.
+    out_dir : path, optional
+        Write the outputs there (:func:`write_outputs`), chunk by chunk.
+    plots : bool
+        With ``out_dir``: also the PNG per wheel.
+    read_rows : int, optional
+        Rows (CSV) or messages (bag) read at a time (default
+        :data:`traction.logs.readers.CHUNK_ROWS`). The results do not depend on it.
 
     Returns
     -------
@@ -682,93 +858,197 @@ def analyze(
     ------
     RobotConfigError, LogError
         Bad configuration, unreadable/empty/corrupt log, missing column or topic.
+    OSError
+        The outputs cannot be written.
     """
     if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int) or chunk_steps < 1:
         raise ValueError(f"chunk_steps = {chunk_steps!r} must be a positive integer")
     cfg = check_estimator_config(robot)
+    reader = tl = data = builder = None
     if isinstance(log, LogData):
         data = log
+        tl = build_timeline(data, robot, rate=rate)
+        pieces: Iterator[TimelinePiece] = _pieces_of(tl)
+        names = list(tl.wheels)
+        units = {w: tw.input_unit for w, tw in tl.wheels.items()}
+        sources = list(data.sources)
     else:
-        data = read_log(log, robot)
-    tl = build_timeline(data, robot, rate=rate)
-    n = len(tl.t)
-    a = Analysis(list(data.sources), robot, data, tl, cfg, {}, chunk_steps=chunk_steps)
+        reader = LogReader(log, robot, rows=read_rows or CHUNK_ROWS)
+        builder = TimelineBuilder(reader, robot, rate=rate)
+        pieces = iter(builder)
+        names = [w.name for w in robot.wheels]
+        units = {}
+        sources = list(reader.sources)
+    from_wheels = cfg.get("accel", {}).get("initial_velocity") == FROM_WHEELS
+    stats = {w: _WheelStats() for w in names}
+    rechunk = _Rechunk(chunk_steps)
+    held: list[TimelinePiece] = []
+    held_n = 0
+    ests: dict[str, Any] = {}
     v0s: dict[str, tuple[float, str]] = {}
-    for name in tl.wheels:
-        cfg_json, v0, origin = _wheel_config(cfg, tl, name, robot.wheel_radius)
-        a.wheel_configs[name] = cfg_json
-        v0s[name] = (v0, origin)
-        a.wheels[name] = WheelAnalysis(name, [])  # no estimates: iter_chunks computes
-    finders = {w: _EventFinder() for w in tl.wheels}
-    pure = {w: _Runs() for w in tl.wheels}
-    peak = dict.fromkeys(tl.wheels, math.nan)
-    flag_steps = {w: dict.fromkeys((nm for nm, _ in FLAG_NAMES), 0) for w in tl.wheels}
-    dec = {w: (_Decimator(n, 2), _Decimator(n, 2), _Decimator(n, 1)) for w in tl.wheels}
-    for t, chunk in a.iter_chunks():
-        for w, e in chunk.items():
-            st = e["state"]
-            finders[w].feed(t, st, e["alpha"])
-            pure[w].feed(t, st == 2, np.full(len(st), math.nan), st == 2)
-            m = _nanmax_abs(e["alpha"])
-            if not math.isnan(m) and (math.isnan(peak[w]) or m > peak[w]):
-                peak[w] = m
-            f = e["flags"].astype(np.int64)
-            for nm, bit in FLAG_NAMES:
-                flag_steps[w][nm] += int(np.count_nonzero(f & bit))
-            d_speed, d_slip, d_state = dec[w]
-            d_speed.feed(t, e["omega_hat"], e["v_over_r"])
-            d_slip.feed(t, e["alpha"], e["alpha_dot"])
-            d_state.feed(t, st.astype(float))
-    for name, tw in tl.wheels.items():
-        d_speed, d_slip, d_state = dec[name]
-        a.wheels[name] = WheelAnalysis(
-            name,
-            finders[name].finish(),
-            tw.input_unit,
-            initial_velocity=v0s[name][0],
-            initial_velocity_from=v0s[name][1],
-            max_abs_alpha=peak[name],
-            flag_steps={k: v for k, v in flag_steps[name].items() if v},
-            steps=n,
-            plot={
-                "speed": d_speed.result(),
-                "slip": d_slip.result(),
-                "state": d_state.result(),
-                "pure_slip": [(s0, s1) for s0, s1, _, _ in pure[name].finish()],
-            },
-            source=_whole(a.wheel_configs[name], tl, name, robot.source, chunk_steps),
+    wcfg: dict[str, str] = {}
+    first: dict[str, tuple[float, float] | None] = dict.fromkeys(names)
+    grid_prefix: list[np.ndarray] = []
+    n_prefix = 0
+    dt_box = [math.nan]
+    writer = None
+    out = Path(out_dir) if out_dir is not None else None
+
+    def start() -> None:
+        """Nominal step and v̂(0) known: create the estimators."""
+        dt_box[0] = _nominal_dt(_cat(grid_prefix))
+        for w in names:
+            cfg_json, v0, origin = _wheel_config(cfg, first[w], robot.wheel_radius)
+            wcfg[w], v0s[w] = cfg_json, (v0, origin)
+            ests[w] = _estimator(cfg_json, dt_box[0], robot.source)
+
+    def run(p: TimelinePiece) -> None:
+        nonlocal writer
+        chunk = {}
+        for w in names:
+            om, u = p.wheels[w]
+            e = _run_chunk(ests[w], robot.source, p.t, om, u, p.accel_forward)
+            stats[w].feed(p.t, e)
+            chunk[w] = e
+        if out is not None:
+            if writer is None:
+                origin = reader.time_origin_ns if reader is not None else data.time_origin_ns
+                writer = ResultsWriter(
+                    out,
+                    names,
+                    time_origin_ns=origin,
+                    units={**COLUMNS, "input": robot.motor.input_unit if robot.motor else ""},
+                )
+            writer.write(p.t, chunk)
+
+    def ready() -> bool:
+        if n_prefix < PERIOD_INTERVALS + 1:
+            return False
+        return not from_wheels or all(first[w] is not None for w in names) or (held_n >= _V0_STEPS)
+
+    try:
+        for piece in pieces:
+            if not len(piece.t):
+                continue
+            for w in names:
+                if first[w] is None:
+                    om = piece.wheels[w][0]
+                    ok = np.flatnonzero(np.isfinite(om))
+                    if len(ok):
+                        first[w] = (float(piece.t[ok[0]]), float(om[ok[0]]))
+            if n_prefix < PERIOD_INTERVALS + 1:
+                grid_prefix.append(piece.t[: PERIOD_INTERVALS + 1 - n_prefix])
+                n_prefix += len(grid_prefix[-1])
+            if not ests:
+                held.append(piece)
+                held_n += len(piece.t)
+                if not ready():
+                    continue
+                start()
+                for q in held:
+                    for c in rechunk.put(q):
+                        run(c)
+                held = []
+                continue
+            for c in rechunk.put(piece):
+                run(c)
+        if not ests:
+            start()
+            for q in held:
+                for c in rechunk.put(q):
+                    run(c)
+        for c in rechunk.flush():
+            run(c)
+        info = builder.info if builder is not None else tl.info()
+        report = reader.report if reader is not None else data.report
+        origin_ns = reader.time_origin_ns if reader is not None else data.time_origin_ns
+        if not units:
+            units = {w: info.wheels[w].input_unit for w in names}
+        a = Analysis(
+            sources,
+            robot,
+            report,
+            origin_ns,
+            info,
+            cfg,
+            {},
+            chunk_steps=chunk_steps,
+            nominal_dt=dt_box[0],
+            rate=rate,
+            _input=log if data is None else data,
+            _log=data,
+            _timeline=tl,
         )
-    return a
+        a.wheel_configs = wcfg
+        for w in names:
+            s = stats[w]
+            a.wheels[w] = WheelAnalysis(
+                w,
+                s.events.finish(),
+                units.get(w, ""),
+                initial_velocity=v0s[w][0],
+                initial_velocity_from=v0s[w][1],
+                max_abs_alpha=s.peak,
+                flag_steps={k: v for k, v in s.flags.items() if v},
+                steps=s.steps,
+                plot={
+                    "speed": s.speed.result(),
+                    "slip": s.slip.result(),
+                    "state": s.state.result(),
+                    "meas": s.meas.result(),
+                    "pure_slip": [(s0, s1) for s0, s1, _, _ in s.pure.finish()],
+                },
+                source=_whole(a, w),
+            )
+        if out is not None:
+            if writer is None:  # an empty timeline
+                writer = ResultsWriter(
+                    out,
+                    names,
+                    time_origin_ns=origin_ns,
+                    units={**COLUMNS, "input": robot.motor.input_unit if robot.motor else ""},
+                )
+            paths = writer.close(a.events)
+            writer = None
+            p_rep = out / "report.json"
+            p_rep.write_text(json.dumps(_json_clean(a.report_dict()), indent=1) + "\n")
+            paths["report"] = p_rep
+            if plots:
+                for w in a.wheels.values():
+                    paths[f"png:{w.name}"] = plot_wheel(a, w.name, out / f"wheel_{w.name}.png")
+            a.outputs = paths
+        return a
+    except BaseException:
+        if writer is not None:
+            writer._abort()
+        raise
+
+
+#: Timeline steps held at most waiting for a wheel's first speed sample
+#: (``initial_velocity = "wheels"``); a wheel without one by then starts at 0.
+_V0_STEPS = 1 << 20
+
+
+def _cat(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0)
 
 
 def write_outputs(
     a: Analysis, out_dir: str | os.PathLike, *, plots: bool = True
 ) -> dict[str, Path]:
-    """Write the results of an analysis (module docstring), the estimates chunk by
-    chunk (:meth:`Analysis.iter_chunks`); returns the files written."""
-    out = Path(out_dir)
-    units = dict(COLUMNS)
-    wr = ResultsWriter(
-        out,
-        list(a.wheels),
-        time_origin_ns=a.log.time_origin_ns,
-        units={**units, "input": _unit(a) if a.robot.motor else ""},
+    """Write the results of an analysis (module docstring): runs the analysis of the
+    same log again, streamed, writing chunk by chunk (:func:`analyze` with
+    ``out_dir``: the same results); returns the files written."""
+    b = analyze(
+        a._input,
+        a.robot,
+        rate=a.rate,
+        chunk_steps=a.chunk_steps,
+        out_dir=out_dir,
+        plots=plots,
     )
-    try:
-        for t, chunk in a.iter_chunks():
-            wr.write(t, chunk)
-    except BaseException:
-        wr._abort()
-        raise
-    paths = wr.close(a.events)
-    p_rep = out / "report.json"
-    p_rep.write_text(json.dumps(_json_clean(a.report_dict()), indent=1) + "\n")
-    paths["report"] = p_rep
-    if plots:
-        for w in a.wheels.values():
-            paths[f"png:{w.name}"] = plot_wheel(a, w.name, out / f"wheel_{w.name}.png")
-    a.outputs = paths
-    return paths
+    a.outputs = b.outputs
+    return b.outputs
 
 
 def _json_clean(x: Any) -> Any:
@@ -789,28 +1069,6 @@ _PURE_COLOR = "#e8837a"
 _MAX_POINTS = 20_000
 
 
-def _decimate(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Min/max decimation to about :data:`_MAX_POINTS` points (peaks are kept)."""
-    n = len(t)
-    if n <= _MAX_POINTS:
-        return (t, *ys)
-    bucket = int(math.ceil(n / (_MAX_POINTS / 2)))
-    idx = set()
-    for y in ys:
-        yy = np.where(np.isfinite(y), y, np.nan)
-        m = (n // bucket) * bucket
-        blocks = yy[:m].reshape(-1, bucket)
-        base = np.arange(0, m, bucket)
-        ok = ~np.all(np.isnan(blocks), axis=1)
-        filled_lo = np.where(np.isnan(blocks), np.inf, blocks)
-        filled_hi = np.where(np.isnan(blocks), -np.inf, blocks)
-        idx.update((base[ok] + np.argmin(filled_lo[ok], axis=1)).tolist())
-        idx.update((base[ok] + np.argmax(filled_hi[ok], axis=1)).tolist())
-        idx.update(range(m, n))
-    sel = np.array(sorted(idx), dtype=np.int64)
-    return (t[sel], *(y[sel] for y in ys))
-
-
 def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     """One wheel's figure: ω̂ with v̂/r and the measurements, α̂, α̇̂, detector state.
 
@@ -822,16 +1080,13 @@ def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     import matplotlib.pyplot as plt
 
     w = a.wheels[wheel]
-    t = a.t
     fig, axes = plt.subplots(
         4, 1, figsize=(10, 9), sharex=True, gridspec_kw={"height_ratios": [3, 2.2, 2.2, 1]}
     )
-    om_meas = a.timeline.wheels[wheel].omega_meas
-    meas = np.isfinite(om_meas)
     tt, om, vr = w.plot["speed"]
     ax = axes[0]
-    if meas.any():
-        tm, omm = _decimate(t[meas], om_meas[meas])
+    tm, omm = w.plot["meas"]
+    if len(tm):
         ax.plot(tm, omm, ".", ms=2.5, color="0.6", label="ω measured", zorder=1)
     ax.plot(tt, om, color="C0", lw=1.2, label="ω̂ (filtered wheel speed)", zorder=3)
     ax.plot(tt, vr, color="C2", lw=1.2, label="v̂/r (ground speed / radius)", zorder=3)
@@ -849,8 +1104,8 @@ def plot_wheel(a: Analysis, wheel: str, path: str | os.PathLike) -> Path:
     axes[3].set_yticklabels(["grip", "losing", "pure slip", "recover"], fontsize=8)
     axes[3].set_ylim(-0.4, 3.4)
     axes[3].set_ylabel("detector")
-    axes[3].set_xlabel("time [s]" + (" since the first stamp" if a.log.time_origin_ns else ""))
-    dt = a.timeline.period if math.isfinite(a.timeline.period) else 0.0
+    axes[3].set_xlabel("time [s]" + (" since the first stamp" if a.time_origin_ns else ""))
+    dt = a.timeline_info.period if math.isfinite(a.timeline_info.period) else 0.0
     pure_iv = w.plot["pure_slip"]
     for i, ax in enumerate(axes):
         for k, ev in enumerate(w.events):

@@ -84,14 +84,13 @@ def _cmd_compare(a: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(a: argparse.Namespace) -> int:
-    from traction.analysis import analyze, write_outputs
+    from traction.analysis import analyze
     from traction.logs import load_robot
 
     robot = load_robot(a.robot)
     log = a.log[0] if len(a.log) == 1 else a.log
-    res = analyze(log, robot, rate=a.rate)
-    try:
-        write_outputs(res, Path(a.out), plots=not a.no_plots)
+    try:  # one streamed pass: read, fuse, estimate, write
+        res = analyze(log, robot, rate=a.rate, out_dir=Path(a.out), plots=not a.no_plots)
     except OSError as err:
         raise ValueError(f"cannot write the results to {a.out!r}: {err}") from None
     print(res.summary())

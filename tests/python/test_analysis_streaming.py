@@ -13,7 +13,7 @@ import pytest
 import traction
 from traction import _native
 from traction.analysis import (
-    _decimate,
+    _MAX_POINTS,
     _Decimator,
     _EventFinder,
     analyze,
@@ -120,25 +120,38 @@ def test_scenario_refuses_the_log_only_options():
             traction.simulate(sc.with_overrides(f"[estimator.accel]\n{key}\n"), 0)
 
 
-def test_decimator_in_chunks_equals_decimate():
+@pytest.mark.parametrize("max_points", [None, 500])
+def test_decimator_in_chunks_is_bounded_and_keeps_the_peaks(max_points):
     rng = np.random.default_rng(2)
     n = 71_113
     t = np.arange(n) * 0.01
     y1, y2 = rng.standard_normal(n), np.cumsum(rng.standard_normal(n))
     y1[rng.integers(0, n, 500)] = np.nan
     y2[1000:1200] = np.nan
-    want = _decimate(t, y1, y2)
-    for step in (1, 999, 7_000, n):
-        d = _Decimator(n, 2)
+    cap = _MAX_POINTS if max_points is None else max_points
+    got = []
+    for step in (37, 999, 7_000, n):
+        d = _Decimator(2, max_points=max_points)
         for i in range(0, n, step):
             d.feed(t[i : i + step], y1[i : i + step], y2[i : i + step])
-        got = d.result()
-        for g, w in zip(got, want, strict=True):
-            np.testing.assert_array_equal(g, w)
-    d = _Decimator(500, 1)  # short: everything kept
+        got.append(d.result())
+    for g in got[1:]:  # the same points however the series is fed
+        for x, y in zip(g, got[0], strict=True):
+            np.testing.assert_array_equal(x, y)
+    tt, a, b = got[0]
+    assert len(tt) <= cap + 2 * d.bucket and len(tt) > cap / 4  # bounded, not starved
+    assert np.all(np.diff(tt) > 0)
+    for y, yd in ((y1, a), (y2, b)):  # the extremes survive
+        assert np.nanmax(yd) == np.nanmax(y) and np.nanmin(yd) == np.nanmin(y)
+    # every kept point is a sample of the series
+    idx = np.round(tt / 0.01).astype(int)
+    np.testing.assert_array_equal(a, y1[idx])
+    d = _Decimator(1)  # short: every sample kept (but NaN: nothing to draw)
     d.feed(t[:200], y1[:200])
     d.feed(t[200:500], y1[200:500])
-    np.testing.assert_array_equal(d.result()[1], y1[:500])
+    y = y1[:500]
+    assert np.isnan(y).any()
+    np.testing.assert_array_equal(d.result()[1], y[np.isfinite(y)])
 
 
 def test_event_finder_in_chunks_equals_find_events():

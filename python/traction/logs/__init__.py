@@ -9,6 +9,12 @@ Typical use::
     log = read_log(["run_pro.csv", "run_imu.csv"], robot)   # or read_log("bag_dir", robot)
     print(log.report.summary())
     tl = build_timeline(log, robot)                          # t, omega_meas, u, accel_forward
+
+Streamed, with memory independent of the log's length (what ``traction analyze`` does)::
+
+    reader = LogReader("bag_dir", robot)                     # LogChunk s
+    for piece in TimelineBuilder(reader, robot):             # TimelinePiece s
+        ...
     cfg_json = robot.estimator_config_json()                 # for the native estimator
 
 The whole chain (estimation per wheel, events, outputs) is :mod:`traction.analysis`
@@ -19,7 +25,7 @@ This subpackage does not import the native extension: it works without it.
 """
 
 from .errors import LogError, RobotConfigError
-from .readers import read_bag, read_csv, read_log
+from .readers import CHUNK_ROWS, LogChunk, LogReader, read_bag, read_csv, read_log
 from .robot import (
     CalibrationConfig,
     ImuConfig,
@@ -30,8 +36,15 @@ from .robot import (
     load_robot,
     parse_robot,
 )
-from .streams import LogData, ReadReport, Stream, StreamReport, WheelLog
-from .timeline import Timeline, TimelineWheel, build_timeline
+from .streams import PERIOD_INTERVALS, LogData, ReadReport, Stream, StreamReport, WheelLog
+from .timeline import (
+    Timeline,
+    TimelineBuilder,
+    TimelineInfo,
+    TimelinePiece,
+    TimelineWheel,
+    build_timeline,
+)
 from .writers import (
     Event,
     ResultsWriter,
@@ -43,12 +56,16 @@ from .writers import (
 )
 
 __all__ = [
+    "CHUNK_ROWS",
+    "PERIOD_INTERVALS",
     "CalibrationConfig",
     "Event",
     "ImuConfig",
     "LogConfig",
+    "LogChunk",
     "LogData",
     "LogError",
+    "LogReader",
     "MotorConfig",
     "ReadReport",
     "ResultsWriter",
@@ -57,6 +74,9 @@ __all__ = [
     "Stream",
     "StreamReport",
     "Timeline",
+    "TimelineBuilder",
+    "TimelineInfo",
+    "TimelinePiece",
     "TimelineWheel",
     "WheelConfig",
     "WheelLog",
