@@ -1,11 +1,16 @@
 """Analyse a robot log: read, fuse by time, estimate per wheel, find traction-loss events.
 
-The chain behind ``traction analyze LOG --robot ROBOT.toml``:
+The chain behind ``traction analyze LOG --robot ROBOT.toml``, one streamed pass
+(:func:`analyze` with ``out_dir``):
 
-1. :func:`traction.logs.read_log` reads CSV file(s) or a ROS 2 bag into cleaned
-   streams, with a :class:`~traction.logs.ReadReport` that accounts for every sample;
-2. :func:`traction.logs.build_timeline` fuses them onto one timeline (the fastest
-   stream's stamps, or a uniform ``rate``), NaN where a stream has no sample;
+1. :class:`traction.logs.LogReader` reads CSV file(s) or a ROS 2 bag in bounded pieces
+   into cleaned streams, with a :class:`~traction.logs.ReadReport` that accounts for
+   every sample (late samples sorted in within ``[log] reorder_window``, rejected and
+   counted beyond it);
+2. :class:`traction.logs.TimelineBuilder` fuses them onto one timeline (the fastest
+   stream's stamps, or a uniform ``rate``), NaN where a stream has no sample, step by
+   step as the streams pass each step, its state carried across pieces (the steps and
+   values of :func:`traction.logs.build_timeline` over the whole log, to the bit);
 3. per wheel, the native chain (speed filter → α̂, α̇̂ → detector;
    :class:`traction._native.Estimator`, the streaming form of :func:`traction.estimate`)
    runs with ROBOT.toml's estimator configuration over the timeline in chunks of
@@ -16,10 +21,16 @@ The chain behind ``traction analyze LOG --robot ROBOT.toml``:
    non-grip step (the convention of :func:`traction.metrics.intervals`), with the
    signed α̂ of largest magnitude in it and whether pure slip (state 2) occurred
    (found chunk by chunk, an event may span chunks);
-5. :func:`write_outputs` writes ``estimates_<wheel>.csv|.parquet``, ``events.json``,
-   ``traction.mcap`` (:class:`traction.logs.ResultsWriter`, chunk by chunk),
-   ``report.json`` (the read report, timeline and configuration) and one PNG per wheel
-   (:func:`plot_wheel`, from min/max-decimated series kept while streaming).
+5. the outputs (:func:`write_outputs`): ``estimates_<wheel>.csv|.parquet`` (CSV
+   appended, Parquet one row group per chunk), ``traction.mcap``
+   (:class:`traction.logs.ResultsWriter`, chunk by chunk), ``events.json`` and
+   ``report.json`` (the read report, timeline and configuration) at the end, and one
+   PNG per wheel (:func:`plot_wheel`, from min/max-decimated series kept while
+   streaming).
+
+A :class:`~traction.logs.LogData` already in memory (:func:`traction.logs.read_log`)
+can be analysed too: it is fused in one pass by :func:`traction.logs.build_timeline`,
+then estimated and written the same way; the results are the same.
 
 Detector states: 0 grip, 1 losing traction, 2 pure slip, 3 recovering.
 
@@ -34,22 +45,29 @@ the drift of the integrated accelerometer is bounded, a bias b giving an error b
 the price of pulling α̂ toward 0 with time constant τ during grip; choose τ several times
 longer than a traction-loss episode).
 
-Memory (``traction analyze`` streams the estimation and the writing):
+Memory (``traction analyze`` streams every stage): independent of the log's length.
+What is held, whatever the log:
 
-* whole-log, in memory: the decoded streams (float64 arrays, 8 bytes per value, never
-  the raw messages; :mod:`traction.logs.readers`: CSV files are parsed whole, bags
-  decoded in bounded batches), and the timeline built from them (``t``,
-  ``accel_forward``, per wheel ``omega_meas`` and ``u``: (2 + 2·wheels) float64 per
-  step, ``t`` shared with the fastest stream); plus what is small: the events, per-wheel
-  statistics, and the plot series (at most ~20 000 points each after min/max
-  decimation);
-* per chunk only: the estimates (11 float64 columns per wheel and step) and their
-  CSV/Parquet/MCAP encoding, ~0.5 kB per step and wheel, so ~30 MB per wheel at the
-  default ``chunk_steps`` = 65 536.
+* one piece of the input: :data:`traction.logs.readers.CHUNK_ROWS` CSV rows or bag
+  messages (only the numbers of a bag batch, never its raw messages), and the reorder
+  buffer of each stream: the samples of the last ``reorder_window`` seconds;
+* the prefixes: a stream's median period is that of its first
+  :data:`~traction.logs.streams.PERIOD_INTERVALS` intervals (gaps, the reference
+  stream, the timeline step, the estimator's nominal step), so the pipeline holds the
+  streams until the slowest needed one has that many samples or ends (a 6.5 Hz wheel
+  speed: 154 s, with the IMU beside it; BorealTC's runs are shorter); a bag's first
+  :data:`traction.logs.readers.PREFIX_MESSAGES` messages (time origin, stamp choice,
+  speed sources); ``initial_velocity = "wheels"`` holds the timeline until each
+  wheel's first speed sample (at most ``_V0_STEPS`` steps, then v̂(0) = 0);
+* one chunk of the timeline and its estimates (11 float64 columns per wheel and step)
+  and their CSV/Parquet/MCAP encoding, ~0.5 kB per step and wheel, so ~30 MB per wheel
+  at the default ``chunk_steps`` = 65 536;
+* what is small: the events, per-wheel statistics, and the plot series (at most
+  ~20 000 points each, min/max decimation with a doubling bucket).
 
-``Analysis.wheels[w].estimates`` materialises one wheel's estimates over the whole log
-(recomputed on first access and kept): convenient for tests and notebooks, not what the
-command does.
+``Analysis.wheels[w].estimates``, ``Analysis.timeline`` and ``Analysis.log``
+materialise whole-log arrays (recomputed on first access and kept): convenient for
+tests and notebooks, not what the command does.
 """
 
 from __future__ import annotations

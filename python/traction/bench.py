@@ -554,8 +554,9 @@ def bench_logs(quick: bool, workdir: Path) -> dict:
 
     n = 20_000 if quick else 1_000_000
     repeats = 1 if quick else 3
+    rss = (n, 4 * n)
     t = time.perf_counter()
-    res = bl.run(n_messages=n, out=workdir / "logs", repeats=repeats)
+    res = bl.run(n_messages=n, out=workdir / "logs", repeats=repeats, rss_messages=rss)
     res["total_s"] = time.perf_counter() - t
     return res
 
@@ -571,6 +572,59 @@ def _fmt(x: float, digits: int = 3) -> str:
         m, e = t.split("e")
         return f"{m}e{int(e)}"
     return t
+
+
+def render_logs(lg: dict) -> list[str]:
+    """Section 4 of the page."""
+    lines = [
+        "## 4. Log analysis",
+        "",
+        f"`traction.bench_logs.run(n_messages={lg['messages']:,})`: a ROS 2 bag (MCAP) of "
+        f"{lg['messages']:,} messages ({lg['bag_mb']:.0f} MB; joint states, IMU, two voltages "
+        f"at 1 kHz), median of {lg['repeats']} timed run(s) of each reader, alternating.",
+        "",
+        "| reader | wall time | messages/s | vs plain rosbags |",
+        "| --- | ---: | ---: | ---: |",
+        f"| plain rosbags (`AnyReader.messages` + `deserialize`) | {lg['rosbags_plain_s']:.1f} s "
+        f"| {_fmt(lg['rosbags_plain_msgs_per_s'])} | 1 |",
+        f"| `traction.logs.read_bag` (one pass, whole-log arrays) | {lg['analyze_read_s']:.1f} s"
+        f" | {_fmt(lg['analyze_read_msgs_per_s'])} | "
+        f"{lg['rosbags_plain_s'] / lg['analyze_read_s']:.1f}× |",
+        f"| `traction analyze` end to end, streamed (read, fuse, estimate, events, write "
+        f"CSV/Parquet/MCAP) | {lg['analyze_s']:.1f} s | {_fmt(lg['analyze_msgs_per_s'])} | "
+        f"**{lg['speedup']:.1f}×** |",
+        "",
+    ]
+    rss = lg.get("rss") or []
+    if rss:
+        lines += [
+            "Peak resident memory (`ru_maxrss`) of a fresh process doing only that, on bags "
+            "of the same kind: `traction analyze` streams (memory independent of the log's "
+            "length), the one-pass `read_bag` keeps whole-log arrays; the floor is the "
+            "interpreter with NumPy, pyarrow, rosbags and traction imported.",
+            "",
+            "| messages | bag | `traction analyze` | one-pass `read_bag` | imports alone |",
+            "| ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for r in rss:
+            lines.append(
+                f"| {r['messages']:,} | {r['bag_mb']:.0f} MB | **{r['analyze_mb']:.0f} MB** | "
+                f"{r['read_bag_mb']:.0f} MB | {r['imports_mb']:.0f} MB |"
+            )
+        lines.append("")
+    return lines
+
+
+def splice_logs(page: str, lg: dict, note: str) -> str:
+    """``page`` with its section 4 replaced by :func:`render_logs` of ``lg`` (``note``
+    appended to it)."""
+    head, sep, rest = page.partition("## 4. Log analysis")
+    if not sep:
+        raise ValueError("the page has no section '## 4. Log analysis'")
+    nxt = rest.find("\n## ")
+    tail = rest[nxt + 1 :] if nxt >= 0 else ""
+    body = "\n".join([*render_logs(lg), note, ""]) + "\n"
+    return head + body + (("\n" + tail) if tail else "")
 
 
 def render(res: dict) -> str:
@@ -792,26 +846,7 @@ def render(res: dict) -> str:
         f"![sweep](img/{w['figure']})",
         "",
     ]
-    lg = res["logs"]
-    lines += [
-        "## 4. Log analysis",
-        "",
-        f"`traction.bench_logs.run(n_messages={lg['messages']:,})`: a ROS 2 bag (MCAP) of "
-        f"{lg['messages']:,} messages ({lg['bag_mb']:.0f} MB; joint states, IMU, two voltages "
-        f"at 1 kHz), median of {lg['repeats']} timed run(s) of each reader, alternating.",
-        "",
-        "| reader | wall time | messages/s | vs plain rosbags |",
-        "| --- | ---: | ---: | ---: |",
-        f"| plain rosbags (`AnyReader.messages` + `deserialize`) | {lg['rosbags_plain_s']:.1f} s "
-        f"| {_fmt(lg['rosbags_plain_msgs_per_s'])} | 1 |",
-        f"| `traction.logs.read_bag` | {lg['analyze_read_s']:.1f} s | "
-        f"{_fmt(lg['analyze_read_msgs_per_s'])} | "
-        f"{lg['rosbags_plain_s'] / lg['analyze_read_s']:.1f}× |",
-        f"| `traction analyze` end to end (read, estimate, events, write CSV/Parquet/MCAP) "
-        f"| {lg['analyze_s']:.1f} s | {_fmt(lg['analyze_msgs_per_s'])} | "
-        f"**{lg['speedup']:.1f}×** |",
-        "",
-    ]
+    lines += render_logs(res["logs"])
     return "\n".join(lines) + "\n"
 
 
@@ -856,7 +891,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="docs/benchmarks.md", help="markdown page to write")
     p.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     p.add_argument("--no-build", action="store_true", help="do not build traction-bench")
+    p.add_argument(
+        "--section",
+        choices=["logs"],
+        default=None,
+        help="run only this section and replace it in the existing page (the other "
+        "sections keep the numbers of their last full run)",
+    )
     a = p.parse_args(argv)
+    if a.section == "logs":
+        out = Path(a.out)
+        page = out.read_text(encoding="utf-8")
+        with tempfile.TemporaryDirectory(prefix="traction-bench-") as tmp:
+            t = time.perf_counter()
+            lg = bench_logs(a.quick, Path(tmp))
+        m = machine()
+        note = (
+            f"_Section 4 re-run alone (`python -m traction.bench --section logs`) on "
+            f"{m['date']} in {time.perf_counter() - t:.0f} s, load average {_loadavg()}; "
+            "the other sections are from the full run dated above._"
+        )
+        out.write_text(splice_logs(page, lg, note), encoding="utf-8")
+        print(f"wrote section 4 of {a.out}")
+        return 0
     try:
         run(Path(a.out), quick=a.quick, build=not a.no_build)
     except MissingDependency as e:

@@ -9,13 +9,17 @@ same process and on the same file, the median of ``repeats`` runs of
   message of those topics (what a Python tool built on rosbags does at the least);
 * **analyze (read)**: :func:`traction.logs.read_bag` (the bulk CDR decoder, cleaning,
   unwrapping, the read report);
-* **analyze (end to end)**: what ``traction analyze --no-plots`` does: read, timeline,
-  the native estimator per wheel, events, and writing CSV, Parquet, events.json,
-  report.json and the MCAP of results.
+* **analyze (end to end)**: what ``traction analyze --no-plots`` does, in one streamed
+  pass: read, timeline, the native estimator per wheel, events, and writing CSV,
+  Parquet, events.json, report.json and the MCAP of results.
 
-Rates are messages of the bag per second of wall time. Run::
+Rates are messages of the bag per second of wall time. Then the peak resident memory
+(``ru_maxrss``) of a fresh process that does only one thing, for bags of each size in
+``rss_messages`` (default 1 M and 4 M messages): ``traction analyze`` (streamed), the
+one-pass :func:`traction.logs.read_bag` (whole-log arrays, for contrast), and the
+imports alone (the floor). Run::
 
-    python -m traction.bench_logs [--messages N] [--out DIR] [--repeats K]
+    python -m traction.bench_logs [--messages N] [--out DIR] [--repeats K] [--rss N ...]
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import math
 import resource
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -115,22 +120,53 @@ def _analyze_read(path: Path, robot) -> None:
     read_bag(path, robot)
 
 
-def _analyze_all(path: Path, robot, out: Path) -> dict[str, float]:
-    from traction.analysis import analyze, write_outputs
+def _analyze_all(path: Path, robot, out: Path) -> None:
+    from traction.analysis import analyze
 
-    t0 = time.perf_counter()
-    a = analyze(path, robot)
-    t1 = time.perf_counter()
-    write_outputs(a, out, plots=False)
-    t2 = time.perf_counter()
-    return {"analysis_s": t1 - t0, "write_s": t2 - t1}
+    analyze(path, robot, out_dir=out, plots=False)
 
 
 def _max_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run(n_messages: int = 1_000_000, out: Path | None = None, repeats: int = 3) -> dict:
+def _rss_child(mode: str, bag: Path, out: Path) -> float:
+    """In this (fresh) process: do one thing, return the peak RSS [MB]."""
+    robot = _robot()
+    import rosbags.highlevel  # noqa: F401 - the imports are part of the floor
+
+    import traction.analysis  # noqa: F401
+    from traction.logs import read_bag
+
+    if mode == "analyze":
+        _analyze_all(bag, robot, out)
+    elif mode == "read_bag":
+        read_bag(bag, robot)
+    elif mode != "imports":
+        raise ValueError(f"mode {mode!r}")
+    return _max_rss_mb()
+
+
+def peak_rss_mb(mode: str, bag: Path, out: Path) -> float:
+    """Peak RSS [MB] of a fresh Python process running ``mode`` ("analyze", "read_bag"
+    or "imports") on ``bag``."""
+    r = subprocess.run(
+        [sys.executable, "-m", "traction.bench_logs", "--rss-child", mode, str(bag), str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if r.returncode:
+        raise RuntimeError(f"peak RSS of {mode} failed: {r.stderr.strip()[-2000:]}")
+    return float(json.loads(r.stdout.strip().splitlines()[-1])["max_rss_mb"])
+
+
+def run(
+    n_messages: int = 1_000_000,
+    out: Path | None = None,
+    repeats: int = 3,
+    rss_messages: tuple[int, ...] = (1_000_000, 4_000_000),
+) -> dict:
     """Write the bag, time the three readers (module docstring), return the numbers.
 
     Parameters
@@ -142,14 +178,18 @@ def run(n_messages: int = 1_000_000, out: Path | None = None, repeats: int = 3) 
         directory, removed afterwards.
     repeats : int
         Timed runs of each reader; the median is reported.
+    rss_messages : tuple of int
+        Bag sizes for the peak-memory figures (module docstring); a size equal to
+        ``n_messages`` reuses the timed bag.
 
     Returns
     -------
     dict
         ``messages``, ``bag_mb``, ``write_bag_s``, and per reader ``<name>_s``
         (median seconds), ``<name>_msgs_per_s``, ``<name>_runs_s``; ``speedup`` =
-        plain rosbags time / analyze end-to-end time; ``analyze_phases_s`` (analysis
-        vs writing results, of the median run); ``max_rss_mb`` of the process.
+        plain rosbags time / analyze end-to-end time; ``max_rss_mb`` of this process;
+        ``rss``: per size, ``messages``, ``bag_mb``, ``analyze_mb``, ``read_bag_mb``,
+        ``imports_mb`` (peak RSS of a fresh process).
     """
     tmp = None
     if out is None:
@@ -174,7 +214,6 @@ def run(n_messages: int = 1_000_000, out: Path | None = None, repeats: int = 3) 
             "repeats": repeats,
         }
         runs: dict[str, list[float]] = {"rosbags_plain": [], "analyze_read": [], "analyze": []}
-        phases: list[dict[str, float]] = []
         for _ in range(repeats):
             gc.collect()
             t = time.perf_counter()
@@ -188,7 +227,7 @@ def run(n_messages: int = 1_000_000, out: Path | None = None, repeats: int = 3) 
             runs["analyze_read"].append(time.perf_counter() - t)
             gc.collect()
             t = time.perf_counter()
-            phases.append(_analyze_all(bag, robot, out / "analysis"))
+            _analyze_all(bag, robot, out / "analysis")
             runs["analyze"].append(time.perf_counter() - t)
         for k, v in runs.items():
             med = statistics.median(v)
@@ -196,9 +235,28 @@ def run(n_messages: int = 1_000_000, out: Path | None = None, repeats: int = 3) 
             res[f"{k}_msgs_per_s"] = n / med
             res[f"{k}_runs_s"] = v
         res["speedup"] = res["rosbags_plain_s"] / res["analyze_s"]
-        mid = sorted(range(repeats), key=lambda i: runs["analyze"][i])[repeats // 2]
-        res["analyze_phases_s"] = phases[mid]
         res["max_rss_mb"] = _max_rss_mb()
+        res["rss"] = []
+        floor = peak_rss_mb("imports", bag, out / "rss")
+        for m in rss_messages:
+            b = bag
+            if m != n:
+                b = out / f"rss_bag_{m}"
+                if b.exists():
+                    shutil.rmtree(b)
+                m = make_bag(b, m)
+            mb = sum(f.stat().st_size for f in b.rglob("*") if f.is_file()) / 1e6
+            res["rss"].append(
+                {
+                    "messages": m,
+                    "bag_mb": mb,
+                    "analyze_mb": peak_rss_mb("analyze", b, out / "rss"),
+                    "read_bag_mb": peak_rss_mb("read_bag", b, out / "rss"),
+                    "imports_mb": floor,
+                }
+            )
+            if b != bag:
+                shutil.rmtree(b, ignore_errors=True)
         return res
     finally:
         if tmp is not None:
@@ -215,9 +273,14 @@ def _format(res: dict) -> str:
         f"{res['analyze_read_msgs_per_s']:>12,.0f} msg/s",
         f"  traction analyze (end to end)    : {res['analyze_s']:7.2f} s "
         f"{res['analyze_msgs_per_s']:>12,.0f} msg/s   ({res['speedup']:.2f}x plain rosbags)",
-        f"    of which analysis {res['analyze_phases_s']['analysis_s']:.2f} s, writing results "
-        f"{res['analyze_phases_s']['write_s']:.2f} s; max RSS {res['max_rss_mb']:.0f} MB",
+        "peak RSS of a fresh process (MB):",
     ]
+    for r in res.get("rss", []):
+        lines.append(
+            f"  {r['messages']:>10,} messages ({r['bag_mb']:.0f} MB bag): analyze "
+            f"{r['analyze_mb']:.0f}, one-pass read_bag {r['read_bag_mb']:.0f}, imports "
+            f"{r['imports_mb']:.0f}"
+        )
     return "\n".join(lines)
 
 
@@ -228,8 +291,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", default=None, help="working directory (default: temporary)")
     p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    p.add_argument(
+        "--rss",
+        type=int,
+        nargs="*",
+        default=[1_000_000, 4_000_000],
+        help="bag sizes (messages) for the peak-RSS figures",
+    )
+    p.add_argument("--rss-child", nargs=3, metavar=("MODE", "BAG", "OUT"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
-    res = run(a.messages, Path(a.out) if a.out else None, repeats=a.repeats)
+    if a.rss_child:
+        mode, bag, out = a.rss_child
+        print(json.dumps({"max_rss_mb": _rss_child(mode, Path(bag), Path(out))}))
+        return 0
+    res = run(
+        a.messages, Path(a.out) if a.out else None, repeats=a.repeats, rss_messages=tuple(a.rss)
+    )
     print(_format(res))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1) + "\n")

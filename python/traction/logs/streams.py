@@ -8,15 +8,22 @@ Cleaning (:func:`clean`), in this order, each step counted in the stream's
 :class:`StreamReport` — nothing is dropped silently (``read == used + rejected``):
 
 1. rejected: non-finite stamp; empty field; unparseable text; short (truncated) row;
-   undecodable message; field absent in the message; non-finite value;
-2. corrected: out-of-order samples are sorted (stable);
+   undecodable message; field absent in the message; non-finite value; out of order
+   beyond the reorder window (stamped more than ``reorder_window`` before the newest
+   stamp read before it from its source);
+2. corrected: out-of-order samples within the window are sorted (stable);
 3. rejected: a duplicate stamp (after sorting) keeps the first sample;
-4. reported: gaps, intervals longer than ``gap_periods`` x the median period.
+4. reported: gaps, intervals longer than ``gap_periods`` x the median period (of the
+   first :data:`PERIOD_INTERVALS` intervals).
+
+:class:`StreamCleaner` does this incrementally (a reorder buffer of the window's
+samples), :func:`clean` at once; the results are the same.
 
 Wheel angles are then unwrapped (:func:`unwrap_encoder`): wrap-arounds (±π wrapped
 joint angles, 16/32-bit counters) are removed and resets (a jump faster than the
 robot's ``max_wheel_speed``) re-based; both counted, and the interval across a
 reset or a gap is marked as a *break* (no speed is computed across it).
+:class:`EncoderUnwrapper` is the incremental form.
 """
 
 from __future__ import annotations

@@ -23,6 +23,11 @@ request, a uniform grid. On it:
   without ``[motor]``.
 * **accel_forward** [m/s²]: the forward specific force, exact on the IMU's stamps,
   linearly interpolated otherwise (NaN across IMU gaps).
+
+"Median" periods (the fastest stream, the step, gap thresholds, input hold ages) are
+those of the first :data:`~traction.logs.streams.PERIOD_INTERVALS` intervals, so that
+:class:`TimelineBuilder` (streamed, from a :class:`~traction.logs.LogReader`) knows them
+after a bounded prefix and gives the steps and values of :func:`build_timeline`.
 """
 
 from __future__ import annotations
