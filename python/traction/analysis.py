@@ -537,14 +537,16 @@ def find_events(t: np.ndarray, state: np.ndarray, alpha: np.ndarray) -> list[Eve
 
 
 class _Decimator:
-    """Min/max decimation of a series fed chunk by chunk, of unknown length, to at most
-    about :data:`_MAX_POINTS` points: the series is cut into buckets of ``bucket``
-    consecutive samples and of each bucket the samples with the smallest and the largest
-    value of each column are kept (peaks survive); when more than ``_MAX_POINTS`` are
-    kept the bucket doubles and the kept points are merged pairwise (the min/max of two
-    buckets is among their kept points). Of the last, unfinished bucket the result has its
-    min/max and its last sample. The result does not depend on how the series is split
-    into chunks; memory is the kept points plus one bucket."""
+    """Min/max decimation of a series fed chunk by chunk, of unknown length: the series
+    is cut into buckets of ``bucket`` consecutive samples, the smallest power of two
+    that makes at most ``max_points / 2`` complete buckets of the samples fed so far,
+    and of each bucket the samples with the smallest and the largest value of each
+    column are kept (peaks survive; a bucket where a column is all NaN gives none for
+    it). When the bucket doubles, the kept points are merged pairwise (the min/max of two
+    buckets is among their kept points). Of the last, unfinished bucket the result has
+    its min/max and its last sample. The result depends only on the series, not on how
+    it is split into chunks; memory is the kept points (at most ``max_points`` x
+    columns) plus one bucket and one chunk."""
 
     def __init__(self, ncols: int, max_points: int | None = None):
         self.max_points = _MAX_POINTS if max_points is None else int(max_points)
@@ -553,6 +555,7 @@ class _Decimator:
         empty = [np.zeros(0) for _ in range(ncols + 1)]
         self.kept, self.kept_i = list(empty), np.zeros(0, dtype=np.int64)
         self.part, self.part_i = list(empty), np.zeros(0, dtype=np.int64)
+        self.raw_from = 0  # part holds every sample from this global index on
 
     def feed(self, t: np.ndarray, *ys: np.ndarray) -> None:
         cols = [np.asarray(c, dtype=float) for c in (t, *ys)]
@@ -562,29 +565,49 @@ class _Decimator:
         self.part = [np.concatenate([p, c]) for p, c in zip(self.part, cols, strict=True)]
         self.part_i = np.concatenate([self.part_i, np.arange(self.n, self.n + m)])
         self.n += m
-        self._close()
-        while len(self.kept_i) > self.max_points:
-            self.bucket *= 2
+        b = self.bucket
+        while self.n // b > max(self.max_points // 2, 1):
+            b *= 2
+        if b != self.bucket:  # merge the kept points back: re-decimated at the new bucket
+            self.bucket = b
             self.part = [np.concatenate([k, p]) for k, p in zip(self.kept, self.part, strict=True)]
             self.part_i = np.concatenate([self.kept_i, self.part_i])
             self.kept = [c[:0] for c in self.kept]
             self.kept_i = self.kept_i[:0]
-            self._close()
+        self._close()
 
     def _close(self) -> None:
         """Move the points of the complete buckets, decimated, from part to kept."""
         b = self.bucket
-        k = int(np.searchsorted(self.part_i, (self.n // b) * b))
+        end = (self.n // b) * b
+        k = int(np.searchsorted(self.part_i, end))
         if not k:
             return
-        ids = self.part_i[:k] // b
-        sel = _minmax_select([c[:k] for c in self.part[1:]], ids)
+        pi = self.part_i[:k]
+        # from the first bucket boundary at or after raw_from every sample is there:
+        # per-bucket argmin/argmax on a reshape; before it (merged kept points) by groups
+        r0 = -(-self.raw_from // b) * b
+        j0 = min(int(np.searchsorted(pi, r0)), k)
+        parts = []
+        if j0:
+            parts.append(_minmax_select([c[:j0] for c in self.part[1:]], pi[:j0] // b))
+        if k > j0:
+            nb = (k - j0) // b
+            base = j0 + np.arange(0, k - j0, b)
+            for y in self.part[1:]:
+                blocks = y[j0:k].reshape(nb, b)
+                nan = np.isnan(blocks)
+                ok = ~np.all(nan, axis=1)
+                parts.append((base + np.argmin(np.where(nan, np.inf, blocks), axis=1))[ok])
+                parts.append((base + np.argmax(np.where(nan, -np.inf, blocks), axis=1))[ok])
+        sel = np.unique(np.concatenate(parts))
         self.kept = [
             np.concatenate([o, c[:k][sel]]) for o, c in zip(self.kept, self.part, strict=True)
         ]
-        self.kept_i = np.concatenate([self.kept_i, self.part_i[:k][sel]])
+        self.kept_i = np.concatenate([self.kept_i, pi[sel]])
         self.part = [c[k:] for c in self.part]
         self.part_i = self.part_i[k:]
+        self.raw_from = max(self.raw_from, end)
 
     def result(self) -> tuple[np.ndarray, ...]:
         """The kept points, then of the open bucket its min/max and its last sample."""
@@ -1037,8 +1060,10 @@ def analyze(
             a.outputs = paths
         return a
     except BaseException:
-        if writer is not None:
+        if writer is not None:  # no half-written results left behind an error
             writer._abort()
+            for f in [*writer.paths.values(), out / "traction.mcap"]:
+                Path(f).unlink(missing_ok=True)
         raise
 
 

@@ -598,7 +598,7 @@ def render_logs(lg: dict) -> list[str]:
     rss = lg.get("rss") or []
     if rss:
         lines += [
-            "Peak resident memory (`ru_maxrss`) of a fresh process doing only that, on bags "
+            "Peak resident memory (VmHWM) of a fresh process doing only that, on bags "
             "of the same kind: `traction analyze` streams (memory independent of the log's "
             "length), the one-pass `read_bag` keeps whole-log arrays; the floor is the "
             "interpreter with NumPy, pyarrow, rosbags and traction imported.",

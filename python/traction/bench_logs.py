@@ -14,9 +14,10 @@ same process and on the same file, the median of ``repeats`` runs of
   Parquet, events.json, report.json and the MCAP of results.
 
 Rates are messages of the bag per second of wall time. Then the peak resident memory
-(``ru_maxrss``) of a fresh process that does only one thing, for bags of each size in
-``rss_messages`` (default 1 M and 4 M messages): ``traction analyze`` (streamed), the
-one-pass :func:`traction.logs.read_bag` (whole-log arrays, for contrast), and the
+(VmHWM: ``ru_maxrss`` would keep the forking parent's peak) of a fresh process that
+does only one thing, for bags of each size in ``rss_messages`` (default 1 M and 4 M
+messages): ``traction analyze`` (streamed), the one-pass
+:func:`traction.logs.read_bag` (whole-log arrays, for contrast), and the
 imports alone (the floor). Run::
 
     python -m traction.bench_logs [--messages N] [--out DIR] [--repeats K] [--rss N ...]
@@ -130,6 +131,18 @@ def _max_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _peak_rss_mb_since_exec() -> float:
+    """Peak RSS [MB] of this process image: VmHWM (Linux; reset by exec, unlike
+    ``ru_maxrss``, which keeps the forking parent's peak), else ``ru_maxrss``."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return _max_rss_mb()
+
+
 def _rss_child(mode: str, bag: Path, out: Path) -> float:
     """In this (fresh) process: do one thing, return the peak RSS [MB]."""
     robot = _robot()
@@ -144,7 +157,7 @@ def _rss_child(mode: str, bag: Path, out: Path) -> float:
         read_bag(bag, robot)
     elif mode != "imports":
         raise ValueError(f"mode {mode!r}")
-    return _max_rss_mb()
+    return _peak_rss_mb_since_exec()
 
 
 def peak_rss_mb(mode: str, bag: Path, out: Path) -> float:

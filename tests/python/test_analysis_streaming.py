@@ -139,7 +139,7 @@ def test_decimator_in_chunks_is_bounded_and_keeps_the_peaks(max_points):
         for x, y in zip(g, got[0], strict=True):
             np.testing.assert_array_equal(x, y)
     tt, a, b = got[0]
-    assert len(tt) <= cap + 2 * d.bucket and len(tt) > cap / 4  # bounded, not starved
+    assert len(tt) <= 2 * cap + 5 and len(tt) > cap / 4  # bounded (2 columns), not starved
     assert np.all(np.diff(tt) > 0)
     for y, yd in ((y1, a), (y2, b)):  # the extremes survive
         assert np.nanmax(yd) == np.nanmax(y) and np.nanmin(yd) == np.nanmin(y)

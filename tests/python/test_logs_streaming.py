@@ -16,6 +16,7 @@ from conftest import SIM_ROBOT_TOML, make_run
 import traction
 from traction.analysis import analyze
 from traction.logs import (
+    LogError,
     LogReader,
     RobotConfigError,
     TimelineBuilder,
@@ -241,3 +242,28 @@ def test_reorder_window_in_a_bag_spans_topics(tmp_path):
 def test_reorder_window_validated(bad):
     with pytest.raises(RobotConfigError, match=r"log\.reorder_window"):
         parse_robot({**ROBOT_V, "log": {"reorder_window": bad}})
+
+
+def test_an_error_late_in_the_log_leaves_no_partial_outputs(tmp_path, monkeypatch):
+    """A bag whose last MCAP chunk is corrupt: found after results were written; the
+    error says so and the half-written results are removed."""
+    robot = parse_robot(tomllib.loads(SIM_ROBOT_TOML), source="sim")
+    bag = writers.write_sim_log_bag(tmp_path / "bag", make_run(n=20_000), robot)
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    # a message record late in the file (inside a chunk) claims to be longer than it is
+    at = data.index(b"\x05j\x00\x00\x00\x00\x00\x00\x00", int(len(data) * 0.8))
+    data[at + 1 : at + 9] = (10**9).to_bytes(8, "little")
+    mcap.write_bytes(bytes(data))
+    written = []
+    real = writers.ResultsWriter.write
+    monkeypatch.setattr(
+        writers.ResultsWriter,
+        "write",
+        lambda self, t, e: (written.append(len(t)), real(self, t, e)),
+    )
+    out = tmp_path / "out"
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        analyze(bag, robot, chunk_steps=500, read_rows=500, out_dir=out, plots=False)
+    assert sum(written) > 1000  # results were being written when the corruption came
+    assert not out.exists() or not any(out.iterdir())
