@@ -142,6 +142,20 @@ def _records(buf, start: int, end: int, state: _State, in_chunk: bool):
         raise McapFormatError("no data-end or footer record: the file is truncated")
 
 
+_PAGE = mmap.PAGESIZE
+
+
+def _drop(mm: mmap.mmap, start: int, end: int) -> None:
+    """Unmap the pages of buf[start:end] once read (they stay in the page cache): the
+    resident memory of the process stays one chunk, not the file."""
+    lo = (start // _PAGE) * _PAGE
+    if end > lo and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED, lo, end - lo)
+        except (OSError, ValueError):  # pragma: no cover - advisory only
+            pass
+
+
 def check(path: str | Path) -> None:
     """Walk the top-level records of an MCAP file (chunk headers, not their contents):
     raises :class:`McapFormatError` for what :func:`iter_batches` would stop at midway
@@ -206,6 +220,7 @@ def iter_batches(
         state = _State(set(topics))
         state.limit = max(int(batch), 1)
         walk = _records(buf, 8, len(buf), state, in_chunk=False)
+        dropped = 0
         for cbody, cend in walk:
             if state.count >= state.limit:
                 yield state.take()
@@ -218,6 +233,8 @@ def iter_batches(
             raw = _decompress(kind, bytes(buf[off : off + rlen]), size)
             if len(raw) != size:
                 raise McapFormatError("chunk decompressed to the wrong size")
+            _drop(mm, dropped, cend)  # this chunk and the records before it
+            dropped = cend
             cbuf = memoryview(raw)
             for _ in _records(cbuf, 0, len(cbuf), state, in_chunk=True):
                 yield state.take()

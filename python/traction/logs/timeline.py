@@ -430,7 +430,9 @@ class TimelineBuilder:
     the next step (the nearest-step placement), the input up to it (the hold), the
     accelerometer past it (the interpolation). After iteration :attr:`info` is the
     summary of the timeline and :attr:`grid_prefix` its first PERIOD_INTERVALS + 1
-    steps.
+    steps. Memory is bounded as long as the reference stream goes on: while it is
+    silent (an IMU that stops mid-log while the wheels go on), the samples after its
+    last step wait, until it resumes or the log ends.
 
     Parameters
     ----------
