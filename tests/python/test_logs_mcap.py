@@ -104,8 +104,11 @@ def test_bulk_mcap_writer_is_indexed_and_streamable(tmp_path):
 def test_bench_logs_smoke(tmp_path):
     from traction import bench_logs
 
-    res = bench_logs.run(4_000, tmp_path, repeats=1)
+    res = bench_logs.run(4_000, tmp_path, repeats=1, rss_messages=(4_000, 8_000))
     assert res["messages"] == 4_000
     for k in ("rosbags_plain", "analyze_read", "analyze"):
         assert res[f"{k}_s"] > 0 and res[f"{k}_msgs_per_s"] > 0
-    assert set(res["analyze_phases_s"]) == {"analysis_s", "write_s"}
+    assert [r["messages"] for r in res["rss"]] == [4_000, 8_000]
+    for r in res["rss"]:  # a fresh process: more than the imports, far from the parent's
+        assert 0 < r["imports_mb"] <= r["analyze_mb"] < 2_000
+        assert r["imports_mb"] <= r["read_bag_mb"]
