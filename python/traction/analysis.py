@@ -62,8 +62,9 @@ What is held, whatever the log:
 * one chunk of the timeline and its estimates (11 float64 columns per wheel and step)
   and their CSV/Parquet/MCAP encoding, ~0.5 kB per step and wheel, so ~30 MB per wheel
   at the default ``chunk_steps`` = 65 536;
-* what is small: the events, per-wheel statistics, and the plot series (at most
-  ~20 000 points each, min/max decimation with a doubling bucket).
+* what is small: the events, per-wheel statistics, and the plot series (min/max
+  decimation into at most ~10 000 buckets with a doubling bucket size: at most
+  ~20 000 points per column).
 
 ``Analysis.wheels[w].estimates``, ``Analysis.timeline`` and ``Analysis.log``
 materialise whole-log arrays (recomputed on first access and kept): convenient for

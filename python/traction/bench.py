@@ -601,7 +601,8 @@ def render_logs(lg: dict) -> list[str]:
             "Peak resident memory (VmHWM) of a fresh process doing only that, on bags "
             "of the same kind: `traction analyze` streams (memory independent of the log's "
             "length), the one-pass `read_bag` keeps whole-log arrays; the floor is the "
-            "interpreter with NumPy, pyarrow, rosbags and traction imported.",
+            "interpreter with NumPy, rosbags and traction imported (pyarrow, which the "
+            "writers import, not included).",
             "",
             "| messages | bag | `traction analyze` | one-pass `read_bag` | imports alone |",
             "| ---: | ---: | ---: | ---: | ---: |",

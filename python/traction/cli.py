@@ -152,7 +152,11 @@ def _add_analyze_fit(sub) -> None:
             "[rad/s^2], state 0 grip/1 losing/2 pure slip/3 recovering, flags, input, ...), "
             "events.json, traction.mcap (traction_msgs/msg/WheelSlip on /traction/<wheel>/slip, "
             "same clock as the log), report.json and wheel_<wheel>.png; prints the read report "
-            "(every sample read, used, rejected and why) and the events."
+            "(every sample read, used, rejected and why) and the events.\n"
+            "It streams in one pass (read, fuse, estimate, write chunk by chunk): memory does "
+            "not grow with the length of the log. A sample stamped more than [log] "
+            "reorder_window (default 1 s) before the newest one read before it is rejected "
+            "and counted; later ones are sorted in."
         ),
         epilog="examples:\n"
         "  traction analyze run.csv --robot ROBOT.toml\n"
