@@ -606,8 +606,8 @@ class _Decimator:
             np.concatenate([o, c[:k][sel]]) for o, c in zip(self.kept, self.part, strict=True)
         ]
         self.kept_i = np.concatenate([self.kept_i, pi[sel]])
-        self.part = [c[k:] for c in self.part]
-        self.part_i = self.part_i[k:]
+        self.part = [c[k:].copy() for c in self.part]  # not views of the merged arrays
+        self.part_i = self.part_i[k:].copy()
         self.raw_from = max(self.raw_from, end)
 
     def result(self) -> tuple[np.ndarray, ...]:

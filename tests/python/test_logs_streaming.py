@@ -152,10 +152,17 @@ def _peak(fn) -> int:
         tracemalloc.stop()
 
 
-def test_memory_stays_bounded(tmp_path):
+def test_memory_stays_bounded(tmp_path, monkeypatch):
     """Peak traced memory (Python and NumPy allocations) of the streamed analysis of N
     and 4N samples with fixed chunk sizes: flat. The one-pass reader, for contrast,
-    grows with the log (the measurement can tell)."""
+    grows with the log (the measurement can tell).
+
+    The plot decimation is bounded by design (at most _MAX_POINTS / 2 buckets): its
+    bound is lowered here so that it is reached already at N (with the default 20 000
+    it is reached from ~10^5 samples on, too long a log for a quick test)."""
+    import traction.analysis as analysis
+
+    monkeypatch.setattr(analysis, "_MAX_POINTS", 2_000)
     n = 25_000
     small, robot = _bench_like_csv(tmp_path / "small.csv", n)
     big, _ = _bench_like_csv(tmp_path / "big.csv", 4 * n)
@@ -217,6 +224,7 @@ def test_reorder_window_sorts_in_or_rejects(tmp_path, rows_per_read):
     one = read_csv(p, robot).report
     assert one.to_dict() == log.report.to_dict()
     assert "out of order beyond reorder window: 1" in one.summary()
+    assert "raise [log] reorder_window" in one.summary()
     # a wider window sorts it in
     wide = parse_robot({**ROBOT_V, "log": {"reorder_window": 2.0}})
     rep2 = read_csv(p, wide).report.streams["right.velocity"]

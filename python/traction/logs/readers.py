@@ -68,6 +68,7 @@ from .robot import STANDARD_GRAVITY, RobotConfig, WheelConfig
 from .streams import (
     EMPTY_FIELD,
     FIELD_ABSENT,
+    OUT_OF_WINDOW,
     PERIOD_INTERVALS,
     SHORT_ROW,
     UNDECODABLE,
@@ -392,6 +393,15 @@ class _Streams:
                 raise LogError(
                     f"empty log: stream {name!r} ({rep.source}) has no usable sample "
                     f"({rep.read} read; {why})"
+                )
+        w = self.robot.log.reorder_window
+        for rep in self.report.streams.values():
+            k = rep.rejected.get(OUT_OF_WINDOW, 0)
+            if k:
+                rep.notes.append(
+                    f"{k} sample(s) stamped more than {w:g} s before the newest stamp read "
+                    "before them from the same file or bag: raise [log] reorder_window if "
+                    "this source's streams lag one another"
                 )
         imu = self.robot.imu
         pre = {k: (_cat(v[0::2]), _cat(v[1::2])) for k, v in self._note_prefix.items()}
