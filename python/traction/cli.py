@@ -84,14 +84,13 @@ def _cmd_compare(a: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(a: argparse.Namespace) -> int:
-    from traction.analysis import analyze, write_outputs
+    from traction.analysis import analyze
     from traction.logs import load_robot
 
     robot = load_robot(a.robot)
     log = a.log[0] if len(a.log) == 1 else a.log
-    res = analyze(log, robot, rate=a.rate)
-    try:
-        write_outputs(res, Path(a.out), plots=not a.no_plots)
+    try:  # one streamed pass: read, fuse, estimate, write
+        res = analyze(log, robot, rate=a.rate, out_dir=Path(a.out), plots=not a.no_plots)
     except OSError as err:
         raise ValueError(f"cannot write the results to {a.out!r}: {err}") from None
     print(res.summary())
@@ -153,7 +152,11 @@ def _add_analyze_fit(sub) -> None:
             "[rad/s^2], state 0 grip/1 losing/2 pure slip/3 recovering, flags, input, ...), "
             "events.json, traction.mcap (traction_msgs/msg/WheelSlip on /traction/<wheel>/slip, "
             "same clock as the log), report.json and wheel_<wheel>.png; prints the read report "
-            "(every sample read, used, rejected and why) and the events."
+            "(every sample read, used, rejected and why) and the events.\n"
+            "It streams in one pass (read, fuse, estimate, write chunk by chunk): memory does "
+            "not grow with the length of the log. A sample stamped more than [log] "
+            "reorder_window (default 1 s) before the newest one read before it is rejected "
+            "and counted; later ones are sorted in."
         ),
         epilog="examples:\n"
         "  traction analyze run.csv --robot ROBOT.toml\n"

@@ -86,6 +86,7 @@ class _State:
         self.batch: dict[str, list[bytes]] = {}
         self.stamps: dict[str, list[int]] = {}
         self.count = 0
+        self.limit = BATCH
 
     def channel(self, buf, off: int, end: int) -> None:
         (cid,) = _U16.unpack_from(buf, off)
@@ -98,8 +99,9 @@ class _State:
     def take(self) -> tuple[dict[str, list[bytes]], dict[str, np.ndarray]]:
         raws = {k: v for k, v in self.batch.items() if v}
         st = {k: np.asarray(self.stamps[k], dtype=np.int64) for k in raws}
-        self.batch = {k: [] for k in self.batch}
-        self.stamps = {k: [] for k in self.stamps}
+        for k in self.batch:  # in place: a record walk holds these dicts
+            self.batch[k] = []
+            self.stamps[k] = []
         self.count = 0
         return raws, st
 
@@ -127,6 +129,8 @@ def _records(buf, start: int, end: int, state: _State, in_chunk: bool):
                 batch[topic].append(bytes(buf[body + 22 : nxt]))
                 stamps[topic].append(log_time)
                 state.count += 1
+                if in_chunk and state.count >= state.limit:
+                    yield 0, 0  # a full batch: the caller takes it
         elif op == _OP_CHANNEL:
             state.channel(buf, body, nxt)
         elif op == _OP_CHUNK and not in_chunk:
@@ -138,10 +142,65 @@ def _records(buf, start: int, end: int, state: _State, in_chunk: bool):
         raise McapFormatError("no data-end or footer record: the file is truncated")
 
 
+_PAGE = mmap.PAGESIZE
+
+
+def _drop(mm: mmap.mmap, start: int, end: int) -> None:
+    """Unmap the pages of buf[start:end] once read (they stay in the page cache): the
+    resident memory of the process stays one chunk, not the file."""
+    lo = (start // _PAGE) * _PAGE
+    if end > lo and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED, lo, end - lo)
+        except (OSError, ValueError):  # pragma: no cover - advisory only
+            pass
+
+
+def check(path: str | Path) -> None:
+    """Walk the top-level records of an MCAP file (chunk headers, not their contents):
+    raises :class:`McapFormatError` for what :func:`iter_batches` would stop at midway
+    (a truncated file, no data-end/footer record, an unsupported chunk compression), so
+    that a caller streaming the batches can choose another reader before the first."""
+    p = Path(path)
+    with p.open("rb") as f:
+        if p.stat().st_size < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
+            raise McapFormatError("not an MCAP file (bad magic)")
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    buf = memoryview(mm)
+    try:
+        off, end = 8, len(buf)
+        while True:
+            if off + 9 > end:
+                raise McapFormatError(f"truncated record header at byte {off}")
+            op, length = _REC.unpack_from(buf, off)
+            body, nxt = off + 9, off + 9 + length
+            if nxt > end:
+                raise McapFormatError(f"truncated record (opcode {op:#x}) at byte {off}")
+            if op == _OP_CHUNK:
+                kind, o2 = _string(buf, body + _CHUNK_HEAD.size)
+                if kind not in ("", "zstd", "lz4"):
+                    raise McapFormatError(f"unsupported chunk compression {kind!r}")
+                (rlen,) = struct.unpack_from("<Q", buf, o2)
+                if o2 + 8 + rlen > nxt:
+                    raise McapFormatError("chunk records past the end of the chunk")
+            elif op in (_OP_DATA_END, _OP_FOOTER):
+                return
+            off = nxt
+    except struct.error as err:
+        raise McapFormatError(f"truncated record: {err}") from None
+    finally:
+        try:
+            buf.release()
+            mm.close()
+        except BufferError:
+            pass
+
+
 def iter_batches(
-    path: str | Path, topics: set[str]
+    path: str | Path, topics: set[str], batch: int = BATCH
 ) -> Iterator[tuple[dict[str, list[bytes]], dict[str, np.ndarray]]]:
-    """Yield ``(raws, log_times_ns)`` per topic in batches of about :data:`BATCH` messages.
+    """Yield ``(raws, log_times_ns)`` per topic in batches of at most ``batch`` messages
+    (default :data:`BATCH`).
 
     Raises
     ------
@@ -159,9 +218,11 @@ def iter_batches(
     buf = memoryview(mm)
     try:
         state = _State(set(topics))
+        state.limit = max(int(batch), 1)
         walk = _records(buf, 8, len(buf), state, in_chunk=False)
+        dropped = 0
         for cbody, cend in walk:
-            if state.count >= BATCH:
+            if state.count >= state.limit:
                 yield state.take()
             _start, _end, size, _crc = _CHUNK_HEAD.unpack_from(buf, cbody)
             kind, off = _string(buf, cbody + _CHUNK_HEAD.size)
@@ -172,9 +233,11 @@ def iter_batches(
             raw = _decompress(kind, bytes(buf[off : off + rlen]), size)
             if len(raw) != size:
                 raise McapFormatError("chunk decompressed to the wrong size")
+            _drop(mm, dropped, cend)  # this chunk and the records before it
+            dropped = cend
             cbuf = memoryview(raw)
             for _ in _records(cbuf, 0, len(cbuf), state, in_chunk=True):
-                pass
+                yield state.take()
         walk.close()
         if state.count:
             yield state.take()
