@@ -718,8 +718,9 @@ def render(res: dict) -> str:
             "Where the instructions go (callgrind, exclusive counts per wheel-step, by "
             "source file · function: the blocks are inlined into `Pipeline::step`, so the "
             "file names the block — `smc.rs` the tracker, `kalman.rs` the filter, "
-            "`traction.rs` the traction controller, `math.rs` the shared helpers and the "
-            "one-`exp` tanh; `exp.rs` is libm's exp, called by all of them):",
+            "`traction.rs` the traction controller, `math.rs` the shared helpers, the "
+            "inlined exp (libm's algorithm) and the one-exp tanh, `f64.rs`/`bit.rs` the "
+            "standard library's float tests and flag operations):",
             "",
             "| source file · function | instructions |",
             "| --- | ---: |",
@@ -841,11 +842,12 @@ def render(res: dict) -> str:
         f"≈ {w['sweep_simulate_estimate_s']:.0f} s "
         f"({w['sweep_simulate_estimate_s'] / w['sweep_s']:.0f}× longer) |",
         "",
-        "The recording simulator spends most of a Table 2 run on diagnostics that do "
-        "not act on the loop — above all the neighbourhood bound of the traction "
-        "controller (`traction::Config::neighbourhood_bound`, a golden-section search "
-        "recomputed every control step: ≈ 75 % of `simulate`'s time under `perf`); the "
-        "lean path computes none of them.",
+        "The recording simulator also computes the diagnostics that do not act on "
+        "the loop (both filter variants, detectors, the controllers' bounds, ~100 "
+        "columns every 10 ms); the lean path computes none of them. Of "
+        "`run_table2`'s wall time the 77 simulations are now a small part (≈ 0.25 s: "
+        "the neighbourhood bound's c(η), a golden-section search, is computed once per "
+        "configuration instead of every step); the rest is metrics and figures.",
         "",
         f"ε ∈ [0.5, 10], η ∈ [0.2, 1.5]; α_ss (mean of both wheels, the estimate the "
         f"controller uses, over the last 2 s) ranges from {w['alpha_min']:.2f} to "
