@@ -156,16 +156,23 @@ def _drop(mm: mmap.mmap, start: int, end: int) -> None:
             pass
 
 
+def _open_mapped(path: str | Path) -> mmap.mmap:
+    """The MCAP file at ``path`` mapped read-only — mapped, not read: resident memory
+    is what the reader touches, one chunk at a time, not the file. Raises
+    :class:`McapFormatError` for a bad magic."""
+    p = Path(path)
+    with p.open("rb") as f:
+        if p.stat().st_size < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
+            raise McapFormatError("not an MCAP file (bad magic)")
+        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+
+
 def check(path: str | Path) -> None:
     """Walk the top-level records of an MCAP file (chunk headers, not their contents):
     raises :class:`McapFormatError` for what :func:`iter_batches` would stop at midway
     (a truncated file, no data-end/footer record, an unsupported chunk compression), so
     that a caller streaming the batches can choose another reader before the first."""
-    p = Path(path)
-    with p.open("rb") as f:
-        if p.stat().st_size < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
-            raise McapFormatError("not an MCAP file (bad magic)")
-        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    mm = _open_mapped(path)
     buf = memoryview(mm)
     try:
         off, end = 8, len(buf)
@@ -209,12 +216,7 @@ def iter_batches(
         before anything is yielded only for a bad magic; a truncation is found when it
         is reached (the caller then discards what it got and falls back).
     """
-    p = Path(path)
-    with p.open("rb") as f:
-        if p.stat().st_size < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
-            raise McapFormatError("not an MCAP file (bad magic)")
-        # mapped, not read: memory is one chunk at a time, not the file
-        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    mm = _open_mapped(path)
     buf = memoryview(mm)
     try:
         state = _State(set(topics))
