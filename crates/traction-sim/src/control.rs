@@ -134,38 +134,57 @@ fn prefixed(e: traction_core::ConfigError, prefix: &str) -> ScenarioError {
     e
 }
 
-/// Build the right and left wheel controllers of a (validated) scenario.
-///
-/// # Bad input
-/// A field out of range is an error naming it (see `Controller::validate`).
-pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
+/// The blocks' validated configurations for wheel `i` (0 right, 1 left) of a
+/// scenario, with errors named by the scenario's paths: shared by [`build`] and
+/// the lean batch (`crate::lean`), which steps the same blocks.
+pub(crate) struct BlockConfigs {
+    /// Torque → voltage map of the (nominal) motor.
+    pub actuator: Actuator,
+    /// The output-feedback tracker's (eq. 24–29), when `controller.kind` selects it.
+    pub output_feedback: Option<TrackerConfig>,
+    /// The sliding-mode tracker's (eq. 30–36), when `controller.kind` selects it.
+    pub sliding_mode: Option<smc::Config>,
+    /// The slip-velocity controller's (eq. 37–49), without its ν smoothing.
+    pub slip_velocity: Option<traction::Config>,
+    /// The slip-ratio baseline's.
+    pub slip_ratio: Option<slip_ratio::Config>,
+}
+
+/// [`BlockConfigs`] of wheel `i`; `s.controller` is validated first.
+pub(crate) fn block_configs(s: &Scenario, i: usize) -> Result<BlockConfigs, ScenarioError> {
     s.controller.validate()?;
     let model = nominal_model(s);
     let c = &s.controller;
+    let tr = &c.traction;
     let actuator =
         Actuator::new(model.input_gain, s.motor.voltage_limit).map_err(|e| prefixed(e, "motor"))?;
-    let tr = &c.traction;
-    let bound_damping = tr.bound_damping.unwrap_or(model.damping);
-    let mk = |i: usize| -> Result<WheelController, ScenarioError> {
-        let tracker = match c.kind {
-            TrackerKind::OutputFeedback => {
-                let g = if i == 0 { &c.right } else { &c.left };
-                Tracker::OutputFeedback(SpeedTracker::new(
-                    TrackerConfig {
-                        kp: g.kp,
-                        ki: g.ki,
-                        feedforward: model.damping / model.input_gain,
-                        inertia_feedforward: 0.0,
-                        voltage_limit: s.motor.voltage_limit,
-                    }
-                    .validate()
-                    .map_err(|e| prefixed(e, "controller"))?,
-                ))
-            }
-            TrackerKind::SlidingMode => {
-                let sm = &c.sliding_mode;
-                let g = sm.gains(i);
-                let cfg = smc::Config::new(smc::Params {
+    let mut b = BlockConfigs {
+        actuator,
+        output_feedback: None,
+        sliding_mode: None,
+        slip_velocity: None,
+        slip_ratio: None,
+    };
+    match c.kind {
+        TrackerKind::OutputFeedback => {
+            let g = if i == 0 { &c.right } else { &c.left };
+            b.output_feedback = Some(
+                TrackerConfig {
+                    kp: g.kp,
+                    ki: g.ki,
+                    feedforward: model.damping / model.input_gain,
+                    inertia_feedforward: 0.0,
+                    voltage_limit: s.motor.voltage_limit,
+                }
+                .validate()
+                .map_err(|e| prefixed(e, "controller"))?,
+            );
+        }
+        TrackerKind::SlidingMode => {
+            let sm = &c.sliding_mode;
+            let g = sm.gains(i);
+            b.sliding_mode = Some(
+                smc::Config::new(smc::Params {
                     inertia: model.inertia,
                     damping: model.damping,
                     inertia_min: model.inertia * (1.0 - sm.inertia_uncertainty),
@@ -180,13 +199,14 @@ pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
                     discrete_layer: sm.discrete_layer,
                     actuator,
                 })
-                .map_err(|e| prefixed(e, "controller.sliding_mode"))?;
-                Tracker::SlidingMode(SlidingModeTracker::new(cfg))
-            }
-        };
-        let traction = match tr.kind {
-            TractionKind::None => TractionBlock::None,
-            TractionKind::SlipVelocity => TractionBlock::SlipVelocity(TractionController::new(
+                .map_err(|e| prefixed(e, "controller.sliding_mode"))?,
+            );
+        }
+    }
+    match tr.kind {
+        TractionKind::None => {}
+        TractionKind::SlipVelocity => {
+            b.slip_velocity = Some(
                 traction::Config::new(traction::Params {
                     slip_inertia: tr.slip_inertia,
                     decay_rate: tr.decay_rate,
@@ -195,36 +215,63 @@ pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
                     enabled: true,
                     actuator,
                 })
-                .and_then(|cfg| cfg.with_smoothing(tr.smoothing))
                 .map_err(|e| prefixed(e, "controller.traction"))?,
-            )),
-            TractionKind::SlipRatio => TractionBlock::SlipRatio(
-                SlipRatioController::new(
-                    slip_ratio::Config::new(slip_ratio::Params {
-                        wheel_radius: s.robot.wheel_radius,
-                        min_rim_speed: tr.min_rim_speed,
-                        lambda_target: tr.lambda_target,
-                        boundary_layer: tr.boundary_layer,
-                        eta: tr.eta,
-                        enabled: true,
-                        actuator,
-                    })
+            );
+        }
+        TractionKind::SlipRatio => {
+            b.slip_ratio = Some(
+                slip_ratio::Config::new(slip_ratio::Params {
+                    wheel_radius: s.robot.wheel_radius,
+                    min_rim_speed: tr.min_rim_speed,
+                    lambda_target: tr.lambda_target,
+                    boundary_layer: tr.boundary_layer,
+                    eta: tr.eta,
+                    enabled: true,
+                    actuator,
+                })
+                .map_err(|e| prefixed(e, "controller.traction"))?,
+            );
+        }
+    }
+    Ok(b)
+}
+
+/// Build the right and left wheel controllers of a (validated) scenario.
+///
+/// # Bad input
+/// A field out of range is an error naming it (see `Controller::validate`).
+pub fn build(s: &Scenario) -> Result<[WheelController; 2], ScenarioError> {
+    let model = nominal_model(s);
+    let tr = &s.controller.traction;
+    let bound_damping = tr.bound_damping.unwrap_or(model.damping);
+    let mk = |i: usize| -> Result<WheelController, ScenarioError> {
+        let b = block_configs(s, i)?;
+        let tracker = match (b.output_feedback, b.sliding_mode) {
+            (Some(cfg), _) => Tracker::OutputFeedback(SpeedTracker::new(cfg)),
+            (None, Some(cfg)) => Tracker::SlidingMode(SlidingModeTracker::new(cfg)),
+            (None, None) => unreachable!("block_configs sets one tracker"),
+        };
+        let smoother =
+            || Smoother::new(tr.smoothing).map_err(|e| prefixed(e, "controller.traction"));
+        let traction = match (b.slip_velocity, b.slip_ratio) {
+            (Some(cfg), _) => TractionBlock::SlipVelocity(TractionController::new(
+                cfg.with_smoothing(tr.smoothing)
                     .map_err(|e| prefixed(e, "controller.traction"))?,
-                ),
+            )),
+            (None, Some(cfg)) => TractionBlock::SlipRatio(
+                SlipRatioController::new(cfg),
                 if tr.smoothing > 0.0 {
-                    Some(
-                        Smoother::new(tr.smoothing)
-                            .map_err(|e| prefixed(e, "controller.traction"))?,
-                    )
+                    Some(smoother()?)
                 } else {
                     None
                 },
             ),
+            (None, None) => TractionBlock::None,
         };
         Ok(WheelController {
             tracker,
             traction,
-            actuator,
+            actuator: b.actuator,
             radius: s.robot.wheel_radius,
             min_rim_speed: tr.min_rim_speed,
             bound_damping,

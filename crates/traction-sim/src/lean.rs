@@ -31,7 +31,7 @@
 //! the model of the NumPy reference (`python/traction/bench_numpy.py`).
 use crate::plant::{Exact, Plant, TireCurve, WheelParams};
 use crate::run::{nominal_model, Sensors};
-use crate::scenario::{Scenario, ScenarioError, TrackerKind, TractionKind};
+use crate::scenario::{Scenario, ScenarioError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -40,7 +40,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use traction_core::control::slip_ratio::{self, SlipRatioController};
 use traction_core::control::smc::{self, Actuator, SlidingModeTracker};
-use traction_core::control::tracker::{SpeedTracker, TrackerConfig, TrackerInput};
+use traction_core::control::tracker::{SpeedTracker, TrackerInput};
 use traction_core::control::traction::{self, TractionController};
 use traction_core::estimate::accel::{AccelConditioner, AccelSample};
 use traction_core::estimate::kalman::{SpeedFilter, SpeedMeasurement, SpeedNoise};
@@ -273,73 +273,22 @@ struct Feed {
 }
 
 fn controllers(s: &Scenario) -> Result<[Controller; 2], ScenarioError> {
-    // Validation and the error messages are `crate::control::build`'s.
-    crate::control::build(s)?;
-    let model = nominal_model(s);
-    let c = &s.controller;
-    let actuator = Actuator::new(model.input_gain, s.motor.voltage_limit)?;
-    let tr = &c.traction;
+    // The blocks, their validation and the error messages are `crate::control`'s.
+    let tr = &s.controller.traction;
     let mk = |i: usize| -> Result<Controller, ScenarioError> {
-        let tracker = match c.kind {
-            TrackerKind::OutputFeedback => {
-                let g = if i == 0 { &c.right } else { &c.left };
-                Tracker::OutputFeedback(
-                    SpeedTracker::new(
-                        TrackerConfig {
-                            kp: g.kp,
-                            ki: g.ki,
-                            feedforward: model.damping / model.input_gain,
-                            inertia_feedforward: 0.0,
-                            voltage_limit: s.motor.voltage_limit,
-                        }
-                        .validate()?,
-                    ),
-                    actuator.torque_per_volt,
-                )
+        let b = crate::control::block_configs(s, i)?;
+        let actuator = b.actuator;
+        let tracker = match (b.output_feedback, b.sliding_mode) {
+            (Some(cfg), _) => {
+                Tracker::OutputFeedback(SpeedTracker::new(cfg), actuator.torque_per_volt)
             }
-            TrackerKind::SlidingMode => {
-                let sm = &c.sliding_mode;
-                let g = sm.gains(i);
-                Tracker::SlidingMode(SlidingModeTracker::new(smc::Config::new(smc::Params {
-                    inertia: model.inertia,
-                    damping: model.damping,
-                    inertia_min: model.inertia * (1.0 - sm.inertia_uncertainty),
-                    inertia_max: model.inertia * (1.0 + sm.inertia_uncertainty),
-                    damping_min: model.damping * (1.0 - sm.damping_uncertainty),
-                    damping_max: model.damping * (1.0 + sm.damping_uncertainty),
-                    disturbance_bound: g.disturbance_bound,
-                    k0: g.k0,
-                    k1: g.k1,
-                    epsilon: g.epsilon,
-                    beta_factor: g.beta_factor,
-                    discrete_layer: sm.discrete_layer,
-                    actuator,
-                })?))
-            }
+            (None, Some(cfg)) => Tracker::SlidingMode(SlidingModeTracker::new(cfg)),
+            (None, None) => unreachable!("block_configs sets one tracker"),
         };
-        let correction = match tr.kind {
-            TractionKind::None => Correction::None,
-            TractionKind::SlipVelocity => Correction::SlipVelocity(TractionController::new(
-                traction::Config::new(traction::Params {
-                    slip_inertia: tr.slip_inertia,
-                    decay_rate: tr.decay_rate,
-                    epsilon: tr.epsilon,
-                    eta: tr.eta,
-                    enabled: true,
-                    actuator,
-                })?,
-            )),
-            TractionKind::SlipRatio => Correction::SlipRatio(SlipRatioController::new(
-                slip_ratio::Config::new(slip_ratio::Params {
-                    wheel_radius: s.robot.wheel_radius,
-                    min_rim_speed: tr.min_rim_speed,
-                    lambda_target: tr.lambda_target,
-                    boundary_layer: tr.boundary_layer,
-                    eta: tr.eta,
-                    enabled: true,
-                    actuator,
-                })?,
-            )),
+        let correction = match (b.slip_velocity, b.slip_ratio) {
+            (Some(cfg), _) => Correction::SlipVelocity(TractionController::new(cfg)),
+            (None, Some(cfg)) => Correction::SlipRatio(SlipRatioController::new(cfg)),
+            (None, None) => Correction::None,
         };
         Ok(Controller {
             tracker,
@@ -1393,7 +1342,7 @@ mod tests {
         short.timing.duration = 4.0;
         let mut ratio = table2();
         ratio.timing.duration = 4.0;
-        ratio.controller.traction.kind = TractionKind::SlipRatio;
+        ratio.controller.traction.kind = crate::scenario::TractionKind::SlipRatio;
         let mut modified =
             Scenario::from_toml(include_str!("../../../scenarios/carpet.toml")).unwrap();
         modified.estimator.filter.variant = crate::estimator::Variant::Modified;
