@@ -576,6 +576,17 @@ def _grey_mean(ax, t, ys, label, color="k"):
     ax.plot(t, np.mean(ys, axis=0), color=color, lw=1.4, label=label)
 
 
+def _save(fig, path: Path, axes=(), legend_size: float | None = None) -> Path:
+    """Grid and legend on ``axes`` (if any), tight layout, write ``path`` (90 dpi), close."""
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=legend_size)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def _fig_speed(rows: dict[int, list[dict]], variant: str, path: Path) -> Path:
     fig, axes = plt.subplots(7, 2, figsize=(11, 16), sharex=True, sharey=True)
     for i, (no, runs) in enumerate(sorted(rows.items())):
@@ -592,10 +603,7 @@ def _fig_speed(rows: dict[int, list[dict]], variant: str, path: Path) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     fig.suptitle("Wheel speed vs reference (cf. thesis Fig. 24–25, 28); grey: runs")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _row_label(no: int) -> str:
@@ -640,10 +648,7 @@ def _fig_alpha(rows: dict[int, list[dict]], variant: str, wheel: str, path: Path
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     fig.suptitle(f"Slip velocity, {wheel} wheel (cf. thesis Fig. {fig_no}); grey: runs")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _fig_exp5(runs: list[dict], variant: str, path: Path) -> Path:
@@ -657,13 +662,7 @@ def _fig_exp5(runs: list[dict], variant: str, path: Path) -> Path:
     ax[1].set_ylabel("F [N]")
     ax[1].set_xlabel("time [s]")
     ax[1].set_title("Experiment 5, force on the potentiometer (cf. Fig. 29)")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path, ax, 8)
 
 
 def _fig_bounds(agg: dict[int, dict], path: Path) -> Path:
@@ -679,10 +678,7 @@ def _fig_bounds(agg: dict[int, dict], path: Path) -> Path:
     ax.set_title("Observed steady slip velocity vs the predicted neighbourhoods")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _binned(x: np.ndarray, y: np.ndarray, bins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -742,9 +738,7 @@ def _fig_slip_curves(runs: list[dict], variant: str, start: float, out: Path) ->
         )
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
+        _save(fig, out / name)
         paths.append(out / name)
     # Fig. 43 / 44: λ̂ over time from rest, ω̂ and v̂/r at low speed (run index 1 = "run 2").
     r = runs[1] if len(runs) > 1 else runs[0]
@@ -763,9 +757,7 @@ def _fig_slip_curves(runs: list[dict], variant: str, start: float, out: Path) ->
     ax.set_title("Experiment 5 run 2, slip ratio from rest (cf. Fig. 43)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig43_lambda_from_rest.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "fig43_lambda_from_rest.png")
     paths.append(out / "fig43_lambda_from_rest.png")
     fig, ax = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     ax[0].plot(t[win], r[f"est.{variant}.right.omega"][win], "k-", lw=1.2, label="ω̂ (filter)")
@@ -790,9 +782,7 @@ def _fig_slip_curves(runs: list[dict], variant: str, start: float, out: Path) ->
         a.axvspan(start, t_fast, color="#f4c7c3", alpha=0.5, lw=0)
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig44_low_speed.png", dpi=90)
-    plt.close(fig)
+    _save(fig, out / "fig44_low_speed.png")
     paths.append(out / "fig44_low_speed.png")
     return paths
 
@@ -1195,13 +1185,7 @@ def _fig_comparison(
     ax[4].set_ylabel("tether force [N]")
     ax[4].set_xlabel("time [s]")
     ax[0].set_title("Slip-ratio baseline vs slip-velocity controller (right wheel, mean of runs)")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    fig.tight_layout()
-    p1 = out / "comparison.png"
-    fig.savefig(p1, dpi=90)
-    plt.close(fig)
+    p1 = _save(fig, out / "comparison.png", ax, 7)
     # the start from rest, run 1 of each controller
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for (label, rs), c in zip(groups.items(), colors, strict=True):
@@ -1218,11 +1202,5 @@ def _fig_comparison(
     ax[2].set_ylabel("ν [N·m]")
     ax[2].set_xlabel("time [s]")
     ax[0].set_title("Start from rest: what each controller does at low speed (run 1, right)")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    fig.tight_layout()
-    p2 = out / "comparison_low_speed.png"
-    fig.savefig(p2, dpi=90)
-    plt.close(fig)
+    p2 = _save(fig, out / "comparison_low_speed.png", ax, 7)
     return [p1, p2]
