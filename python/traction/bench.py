@@ -162,50 +162,47 @@ def _target_dir() -> Path:
         return ROOT / "target"
 
 
-def _pipeline_binary(build: bool) -> Path | None:
-    exe = _target_dir() / "release" / "pipeline_steps"
+def _bench_binary(name: str, build: bool, target: Path, rustflags: str = "") -> Path | None:
+    """``target/release/<name>`` of traction-bench, built first when ``build``
+    (with ``RUSTFLAGS=rustflags`` in its own ``target`` directory when given)."""
+    exe = target / "release" / name
     if build:
-        _run(
-            [
-                "cargo",
-                "build",
-                "--release",
-                "-q",
-                "-p",
-                "traction-bench",
-                "--bin",
-                "pipeline_steps",
-            ],
-            cwd=ROOT,
-        )
+        env = dict(os.environ)
+        if rustflags:
+            env.update(CARGO_TARGET_DIR=str(target), RUSTFLAGS=rustflags)
+        cmd = ["cargo", "build", "--release", "-q", "-p", "traction-bench", "--bin", name]
+        _run(cmd, cwd=ROOT, env=env)
     return exe if exe.exists() else None
+
+
+def _pipeline_binary(build: bool) -> Path | None:
+    return _bench_binary("pipeline_steps", build, _target_dir())
+
+
+def _pipeline_binary_v3(build: bool) -> Path | None:
+    """``pipeline_steps`` built for x86-64-v3 (AVX2, FMA: three-operand SSE/AVX
+    encoding) in its own target directory, when this CPU runs it; else None."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    if platform.machine() != "x86_64" or not all(
+        re.search(rf"\b{f}\b", flags) for f in ("avx2", "fma", "bmi2", "movbe")
+    ):
+        return None
+    target = _target_dir() / "bench-x86-64-v3"
+    return _bench_binary("pipeline_steps", build, target, "-C target-cpu=x86-64-v3")
 
 
 def _native_lean_binary(build: bool) -> tuple[Path | None, str]:
     """``lean_batch`` built for this CPU (``-C target-cpu=native``) in its own target
     directory; (path or None, note)."""
     target = _target_dir() / "bench-native"
-    exe = target / "release" / "lean_batch"
-    if build:
-        env = dict(os.environ, CARGO_TARGET_DIR=str(target), RUSTFLAGS="-C target-cpu=native")
-        try:
-            _run(
-                [
-                    "cargo",
-                    "build",
-                    "--release",
-                    "-q",
-                    "-p",
-                    "traction-bench",
-                    "--bin",
-                    "lean_batch",
-                ],
-                cwd=ROOT,
-                env=env,
-            )
-        except (OSError, subprocess.CalledProcessError) as e:
-            return None, f"native build failed: {getattr(e, 'stderr', e)}"
-    if not exe.exists():
+    try:
+        exe = _bench_binary("lean_batch", build, target, "-C target-cpu=native")
+    except (OSError, subprocess.CalledProcessError) as e:
+        return None, f"native build failed: {getattr(e, 'stderr', e)}"
+    if exe is None:
         return None, "not built (run without --quick/--no-build)"
     return exe, ""
 
@@ -284,6 +281,14 @@ def bench_pipeline(quick: bool, build: bool, workdir: Path) -> dict:
                     rows.append((fn, d))
             rows.sort(key=lambda r: -r[1])
             res["top_functions"] = rows[:10]
+            try:
+                v3 = _pipeline_binary_v3(build)
+            except (OSError, subprocess.CalledProcessError) as e:
+                v3, res["v3_note"] = None, f"x86-64-v3 build failed: {e}"
+            if v3 is not None:
+                d1, _ = _callgrind(v3, n1, workdir / "cg1v3.out")
+                d2, _ = _callgrind(v3, n2, workdir / "cg2v3.out")
+                res["instructions_per_wheel_step_v3"] = (d2 - d1) / (2 * (n2 - n1))
         else:
             res["callgrind_note"] = "valgrind not installed (apt-get install valgrind)"
     res.update(_filterpy(quick))
@@ -697,6 +702,13 @@ def render(res: dict) -> str:
         )
     else:
         lines.append(f"| instructions (callgrind) | – | {p.get('callgrind_note', 'not run')} |")
+    if "instructions_per_wheel_step_v3" in p:
+        lines.append(
+            "| instructions, the same code built for x86-64-v3 (`-C target-cpu=x86-64-v3`: "
+            "AVX2's three-operand encoding, no register copies before each operation; "
+            "results bit-identical, Rust does not contract to FMA) | "
+            f"**{p['instructions_per_wheel_step_v3']:.0f}** | |"
+        )
     if "ns_per_wheel_step" in p:
         lines.append(
             f"| time, Rust pipeline (median of {len(p['ns_runs'])}) | "
@@ -719,7 +731,7 @@ def render(res: dict) -> str:
             "source file · function: the blocks are inlined into `Pipeline::step`, so the "
             "file names the block — `smc.rs` the tracker, `kalman.rs` the filter, "
             "`traction.rs` the traction controller, `math.rs` the shared helpers, the "
-            "inlined exp (libm's algorithm) and the one-exp tanh, `f64.rs`/`bit.rs` the "
+            "table-driven exp and the one-exp tanh, `f64.rs`/`bit.rs` the "
             "standard library's float tests and flag operations):",
             "",
             "| source file · function | instructions |",
@@ -732,11 +744,16 @@ def render(res: dict) -> str:
                 "The goal of ≤ 600 is **not met**. What is already done: coefficients that "
                 "depend only on `dt` are computed once per step size (`math::DtMemo`), "
                 "`dt` is checked once and the blocks are inlined without their held-output "
-                "copies, and tanh costs one `exp`. What remains per step is three `exp` "
-                "(the traction mapping g(α) of eq. 40 and the two tanh of eq. 34 and 49: "
-                "they depend on the state, not on `dt`), the register spills around those "
-                "calls, and the robustness checks of every input and every state "
-                "(finite, in range, flags) that the contract asks for.",
+                "copies, tanh costs one `exp`, exp is table-driven (≈ 30 instructions "
+                "instead of libm's ≈ 55, within 2 ulps of libm), and a clamp costs one "
+                "comparison when nothing is clipped. What remains per step: three `exp` "
+                "(g(α) of eq. 40 and the tanh of eq. 34 and 49 depend on the state, not on "
+                "`dt`), ≈ 130 loads and stores of the blocks' state and parameters, ≈ 70 "
+                "register spills of the one inlined function, ≈ 75 loads of constants "
+                "(SSE2 has no floating-point immediates), ≈ 65 register copies that the "
+                "two-operand SSE2 encoding needs (the x86-64-v3 row), and the robustness "
+                "checks of every input and every state (finite, in range, flags) that the "
+                "contract asks for.",
             ]
     s = res["simulator"]
     r = s["rates"]

@@ -26,57 +26,114 @@ unary!(tan, tan, tanf, "Tangent.");
 unary!(sqrt, sqrt, sqrtf, "Square root.");
 unary!(fabs, fabs, fabsf, "Absolute value.");
 
-/// Exponential, bit-identical to `libm::exp` (f64) and inlined.
+/// 2^(j/64) for j = 0…63, correctly rounded (bit patterns; generated with
+/// 60-digit decimal arithmetic, checked against `libm::exp2` in the tests).
+#[cfg(not(feature = "f32"))]
+const EXP2_64THS: [u64; 64] = [
+    0x3ff0000000000000,
+    0x3ff02c9a3e778061,
+    0x3ff059b0d3158574,
+    0x3ff0874518759bc8,
+    0x3ff0b5586cf9890f,
+    0x3ff0e3ec32d3d1a2,
+    0x3ff11301d0125b51,
+    0x3ff1429aaea92de0,
+    0x3ff172b83c7d517b,
+    0x3ff1a35beb6fcb75,
+    0x3ff1d4873168b9aa,
+    0x3ff2063b88628cd6,
+    0x3ff2387a6e756238,
+    0x3ff26b4565e27cdd,
+    0x3ff29e9df51fdee1,
+    0x3ff2d285a6e4030b,
+    0x3ff306fe0a31b715,
+    0x3ff33c08b26416ff,
+    0x3ff371a7373aa9cb,
+    0x3ff3a7db34e59ff7,
+    0x3ff3dea64c123422,
+    0x3ff4160a21f72e2a,
+    0x3ff44e086061892d,
+    0x3ff486a2b5c13cd0,
+    0x3ff4bfdad5362a27,
+    0x3ff4f9b2769d2ca7,
+    0x3ff5342b569d4f82,
+    0x3ff56f4736b527da,
+    0x3ff5ab07dd485429,
+    0x3ff5e76f15ad2148,
+    0x3ff6247eb03a5585,
+    0x3ff6623882552225,
+    0x3ff6a09e667f3bcd,
+    0x3ff6dfb23c651a2f,
+    0x3ff71f75e8ec5f74,
+    0x3ff75feb564267c9,
+    0x3ff7a11473eb0187,
+    0x3ff7e2f336cf4e62,
+    0x3ff82589994cce13,
+    0x3ff868d99b4492ed,
+    0x3ff8ace5422aa0db,
+    0x3ff8f1ae99157736,
+    0x3ff93737b0cdc5e5,
+    0x3ff97d829fde4e50,
+    0x3ff9c49182a3f090,
+    0x3ffa0c667b5de565,
+    0x3ffa5503b23e255d,
+    0x3ffa9e6b5579fdbf,
+    0x3ffae89f995ad3ad,
+    0x3ffb33a2b84f15fb,
+    0x3ffb7f76f2fb5e47,
+    0x3ffbcc1e904bc1d2,
+    0x3ffc199bdd85529c,
+    0x3ffc67f12e57d14b,
+    0x3ffcb720dcef9069,
+    0x3ffd072d4a07897c,
+    0x3ffd5818dcfba487,
+    0x3ffda9e603db3285,
+    0x3ffdfc97337b9b5f,
+    0x3ffe502ee78b3ff6,
+    0x3ffea4afa2a490da,
+    0x3ffefa1bee615a27,
+    0x3fff50765b6e4540,
+    0x3fffa7c1819e90d8,
+];
+
+/// Exponential (f64: table-driven, within 1 ulp of the exact value; f32: `libm::expf`).
 ///
-/// The per-step laws need e^x of the state (eq. 40, and tanh below); a call into
-/// libm costs the call, `scalbn` and the spill of every live register around it.
-/// For |x| in (2⁻²⁸, 700) this is libm's own algorithm (FreeBSD `e_exp.c`: the
-/// reduction x = k·ln2 + r, the degree-5 Remez rational approximation) written
-/// out here, with the scaling by 2ᵏ as one multiplication — exact, since the
-/// result is normal in that range (`scalbn` does the same then). Any other x
-/// (tiny, huge, inf, NaN) goes to `libm::exp`. The tests compare the two bit for
-/// bit. f32: `libm::expf`.
+/// The per-step laws need e^x of the state (eq. 40, and tanh below). libm's
+/// algorithm (a rational approximation with a division) costs ≈ 55 instructions;
+/// this one ≈ 25, which matters at three calls per wheel-step.
+/// x = (k/64)·ln2 + r with k = round(64x/ln2) and |r| ≤ ln2/128, then
+/// e^x = 2^⌊k/64⌋ · 2^((k mod 64)/64) · e^r: the first factor goes into the
+/// exponent bits, the second is a table entry, e^r − 1 is its Taylor series to r⁵
+/// (truncation < 4e-17). ln2/64 is split in two (libm's `ln2hi`, whose 21
+/// trailing zero bits make k·ln2hi exact, and the rest), so r is accurate.
+/// Error: the table entry's rounding (½ ulp) plus the final addition's (½ ulp);
+/// the tests bound the difference to `libm::exp` (itself < 1 ulp) over 1e-12…700.
+/// |x| ≥ 700, ±inf and NaN go to `libm::exp` (the result may not be normal).
 #[inline(always)]
 pub fn exp(x: Real) -> Real {
     #[cfg(not(feature = "f32"))]
     {
-        // libm's constants, by their bit patterns (FreeBSD e_exp.c).
-        let ln2hi: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-        let ln2lo: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-        let invln2: f64 = f64::from_bits(0x3ff7_1547_652b_82fe);
-        let p1: f64 = f64::from_bits(0x3fc5_5555_5555_553e);
-        let p2: f64 = f64::from_bits(0xbf66_c16c_16be_bd93);
-        let p3: f64 = f64::from_bits(0x3f11_566a_af25_de2c);
-        let p4: f64 = f64::from_bits(0xbebb_bd41_c5d2_6bf1);
-        let p5: f64 = f64::from_bits(0x3e66_3769_72be_a4d0);
+        // 64/ln2, and ln2/64 as hi + lo (libm's ln2hi, ln2lo divided by 64: exact).
+        const INV_LN2_64: f64 = 92.332_482_616_893_66;
+        let ln2hi_64: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / 64.0;
+        let ln2lo_64: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / 64.0;
+        // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
+        const SHIFT: f64 = 6_755_399_441_055_744.0;
         let hx = ((x.to_bits() >> 32) as u32) & 0x7fff_ffff;
-        // 0x3e30_0000: |x| ≤ 2⁻²⁸; 0x4085_e000: |x| ≥ 700.
-        if hx <= 0x3e30_0000 || hx >= 0x4085_e000 {
-            return libm::exp(x);
+        if hx >= 0x4085_e000 {
+            return libm::exp(x); // |x| ≥ 700, ±inf, NaN
         }
-        let (k, hi, lo) = if hx > 0x3fd6_2e42 {
-            // |x| > ln2/2
-            let k: i32 = if hx >= 0x3ff0_a2b2 {
-                // |x| ≥ 1.5·ln2
-                (invln2 * x + if x < 0.0 { -0.5 } else { 0.5 }) as i32
-            } else if x < 0.0 {
-                -1
-            } else {
-                1
-            };
-            (k, x - k as f64 * ln2hi, k as f64 * ln2lo)
-        } else {
-            (0, x, 0.0)
-        };
-        let r = hi - lo;
-        let rr = r * r;
-        let c = r - rr * (p1 + rr * (p2 + rr * (p3 + rr * (p4 + rr * p5))));
-        let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
-        if k == 0 {
-            y
-        } else {
-            y * f64::from_bits(((k + 1023) as u64) << 52)
-        }
+        let kd = x * INV_LN2_64 + SHIFT;
+        let ki = kd.to_bits(); // low bits: 2⁵¹ + k (two's complement of k mod 2¹²…)
+        let kd = kd - SHIFT; // k as a float
+        let r = (x - kd * ln2hi_64) - kd * ln2lo_64;
+        // 2^(k mod 64 / 64) from the table; ⌊k/64⌋ added to its exponent field
+        // (wrapping: the bits above the exponent fall off).
+        let t = EXP2_64THS[(ki & 63) as usize];
+        let scale = f64::from_bits(t.wrapping_add((ki >> 6) << 52));
+        let r2 = r * r;
+        let p = r + r2 * (0.5 + r * (1.0 / 6.0)) + (r2 * r2) * (1.0 / 24.0 + r * (1.0 / 120.0));
+        scale + scale * p
     }
     #[cfg(feature = "f32")]
     {
@@ -135,14 +192,15 @@ pub const PI: Real = core::f32::consts::PI;
 /// Clamp `x` to `[-limit, limit]`; a NaN `x` maps to 0 (never forward a NaN).
 #[inline]
 pub fn clamp_sym(x: Real, limit: Real) -> Real {
-    if x.is_nan() {
-        0.0
-    } else if x > limit {
-        limit
-    } else if x < -limit {
-        -limit
-    } else {
+    // One comparison on the common path (|x| ≤ limit); NaN fails it too.
+    if fabs(x) <= limit {
         x
+    } else if x.is_nan() {
+        0.0
+    } else if x > 0.0 {
+        limit
+    } else {
+        -limit
     }
 }
 
@@ -240,41 +298,75 @@ mod tests {
         assert!(tanh(f64::NAN).is_nan());
     }
 
-    /// The inlined exp is libm's, bit for bit, over every range it handles itself
-    /// and at the branch points; and it hands the rest to libm.
+    /// Distance in units in the last place between two finite doubles of one sign.
+    #[cfg(not(feature = "f32"))]
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()
+    }
+
+    /// The table is 2^(j/64) to the last bit (against libm's exp2, an independent
+    /// implementation: equal or one ulp apart, and then the table is the closer).
     #[test]
     #[cfg(not(feature = "f32"))]
-    fn exp_is_libm_bit_for_bit() {
+    fn exp_table_is_exp2_of_64ths() {
+        for (j, bits) in EXP2_64THS.iter().enumerate() {
+            let t = f64::from_bits(*bits);
+            let want = libm::exp2(j as f64 / 64.0);
+            assert!(ulps(t, want) <= 1, "2^({j}/64): {t:e} vs {want:e}");
+            // Cross-check by squaring up: t^(64) ≈ 2^j within the rounding of 6 squarings.
+            let mut p = t;
+            for _ in 0..6 {
+                p *= p;
+            }
+            assert!((p / 2f64.powi(j as i32) - 1.0).abs() < 64.0 * f64::EPSILON);
+        }
+    }
+
+    /// The table-driven exp against libm's (an independent implementation) over
+    /// 1e-12…700 (log-spaced, both signs), around the reduction's breakpoints
+    /// and the fallback edge: at most 2 ulps apart (each is within 1 ulp of e^x),
+    /// and exactly libm beyond ±700 and for the special values.
+    #[test]
+    #[cfg(not(feature = "f32"))]
+    fn exp_within_two_ulps_of_libm() {
         let mut xs = std::vec::Vec::new();
         let n = 400_000;
         for i in 0..=n {
-            let a = 10f64.powf(-12.0 + 15.0 * i as f64 / n as f64); // 1e-12 … 1e3
+            let a = 10f64.powf(-12.0 + 14.845 * i as f64 / n as f64); // 1e-12 … 700
             xs.push(a);
             xs.push(-a);
         }
-        for b in [
-            0.5 * core::f64::consts::LN_2,
-            1.5 * core::f64::consts::LN_2,
-            700.0,
-            708.4,
-        ] {
+        // Dense in [−2, 2] (where the laws evaluate it) and at k·ln2/128 (r = ±ln2/128).
+        for i in 0..=200_000 {
+            xs.push(-2.0 + 4.0 * i as f64 / 200_000.0);
+        }
+        for k in -2000..=2000 {
+            let b = k as f64 * core::f64::consts::LN_2 / 128.0;
             let mut v = b;
-            for _ in 0..64 {
-                xs.extend([v, -v]);
+            for _ in 0..4 {
+                xs.push(v);
                 v = f64::from_bits(v.to_bits() + 1);
             }
         }
-        xs.extend([0.0, -0.0, 1e-300, 3.7e-9, 709.7, 710.0, -745.0, -746.0]);
-        xs.extend([f64::INFINITY, f64::NEG_INFINITY, f64::MAX, f64::MIN]);
+        xs.extend([0.0, -0.0, 1e-300, -1e-300, 3.7e-9, 699.99, -699.99]);
+        let mut worst = 0;
         for x in xs {
             let (got, want) = (exp(x), libm::exp(x));
-            assert_eq!(
-                got.to_bits(),
-                want.to_bits(),
-                "exp({x:e}) = {got:e}, libm {want:e}"
-            );
+            let d = ulps(got, want);
+            assert!(d <= 2, "exp({x:e}) = {got:e}, libm {want:e}: {d} ulps");
+            worst = worst.max(d);
         }
+        assert!(
+            worst >= 1,
+            "a real comparison (the two algorithms differ somewhere)"
+        );
+        for x in [700.0, 709.7, 710.0, -745.0, -746.0, f64::MAX, f64::MIN] {
+            assert_eq!(exp(x).to_bits(), libm::exp(x).to_bits(), "exp({x:e})");
+        }
+        assert_eq!(exp(f64::INFINITY), f64::INFINITY);
+        assert_eq!(exp(f64::NEG_INFINITY), 0.0);
         assert!(exp(f64::NAN).is_nan());
+        assert_eq!(exp(0.0), 1.0);
     }
 
     #[test]
