@@ -123,8 +123,9 @@ pub fn replay_on(p: &mut [Pipeline; 2], inputs: &[[PipelineInput; 2]], dt: f64) 
     let mut sum = 0.0;
     for x in inputs {
         let a = p[0].step(x[0], dt);
+        let (a_voltage, a_alpha) = (a.voltage, a.alpha);
         let b = p[1].step(x[1], dt);
-        sum += a.voltage + b.voltage + a.alpha + b.alpha;
+        sum += a_voltage + b.voltage + a_alpha + b.alpha;
     }
     sum
 }
@@ -149,7 +150,7 @@ mod tests {
         let mut states = std::collections::HashSet::new();
         let mut max_nu: f64 = 0.0;
         for x in &inputs {
-            let o = p[0].step(x[0], 0.01);
+            let o = *p[0].step(x[0], 0.01);
             p[1].step(x[1], 0.01);
             states.insert(o.state as u8);
             max_nu = max_nu.max(o.traction_torque.abs());

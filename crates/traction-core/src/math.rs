@@ -204,6 +204,14 @@ pub fn clamp_sym(x: Real, limit: Real) -> Real {
     }
 }
 
+/// All three finite, with one comparison: x − x is +0 for a finite x and NaN for
+/// ±inf or NaN, and a sum of zeros is zero.
+#[inline(always)]
+#[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
+pub fn all_finite3([a, b, c]: [Real; 3]) -> bool {
+    (a - a) + (b - b) + (c - c) == 0.0
+}
+
 /// `x` if finite, else `fallback`.
 #[inline]
 pub fn finite_or(x: Real, fallback: Real) -> Real {
@@ -367,6 +375,30 @@ mod tests {
         assert_eq!(exp(f64::NEG_INFINITY), 0.0);
         assert!(exp(f64::NAN).is_nan());
         assert_eq!(exp(0.0), 1.0);
+    }
+
+    #[test]
+    fn all_finite3_is_three_is_finite() {
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            -3.5,
+            Real::MAX,
+            Real::MIN,
+            Real::MIN_POSITIVE,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            Real::NAN,
+        ];
+        for a in vals {
+            for b in vals {
+                for c in vals {
+                    let want = a.is_finite() && b.is_finite() && c.is_finite();
+                    assert_eq!(all_finite3([a, b, c]), want, "{a} {b} {c}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -639,6 +639,8 @@ struct Unwrapper {
     theta: Real,
     /// Time since the last valid position sample [s].
     since: Real,
+    /// [`PipelineConfig::rad_per_count`], computed once.
+    q: Real,
 }
 
 /// The per-wheel pipeline.
@@ -704,6 +706,7 @@ impl Pipeline {
                 counts: 0,
                 theta: 0.0,
                 since: 0.0,
+                q: cfg.rad_per_count(),
             },
             last_voltage: 0.0,
             last: PipelineOutput::default(),
@@ -732,8 +735,8 @@ impl Pipeline {
     /// Step 1 of the module docs: unwrap the position, return (θ, ω_meas, flags).
     fn position(&mut self, p: Position, dt: Real) -> (Real, Real, u32) {
         let e = self.cfg.encoder;
-        let q = self.cfg.rad_per_count();
         let u = &mut self.encoder;
+        let q = u.q;
         u.since += dt;
         let interval = u.since;
         // Largest plausible change over the interval, plus one count of quantisation.
@@ -802,19 +805,22 @@ impl Pipeline {
     }
 
     /// One control step: `dt` [s] is the time since the previous call (the
-    /// interval over which the previous command was applied).
+    /// interval over which the previous command was applied). Returns the output,
+    /// which stays readable as [`Pipeline::last_output`] until the next step (it is
+    /// `Copy`: `*p.step(..)` keeps a copy). By reference, because the output is
+    /// 112 bytes and a copy of it was ≈ 25 of the step's instructions.
     ///
     /// # Bad input
     /// See the module docs: nothing panics, the voltage is always finite and
     /// within ±`motor.voltage_limit`, and `dt <= 0` (or > `max_dt`) repeats the last output with
-    /// `flags = BAD_DT` without touching any state.
-    pub fn step(&mut self, input: PipelineInput, dt: Real) -> PipelineOutput {
+    /// `flags = BAD_DT` without touching any state (only the held output's flags
+    /// become `BAD_DT`).
+    pub fn step(&mut self, input: PipelineInput, dt: Real) -> &PipelineOutput {
         // max_dt is validated finite: one pair of comparisons refuses NaN, ±inf,
         // dt <= 0 and dt > max_dt (`!dt_ok(dt) || dt > max_dt`).
         if !(dt > 0.0 && dt <= self.cfg.max_dt) {
-            let mut out = self.last;
-            out.flags = flags::BAD_DT;
-            return out;
+            self.last.flags = flags::BAD_DT;
+            return &self.last;
         }
         let (voltage_source, accel_limit, wheel_radius) = (
             self.cfg.voltage_source,
@@ -955,7 +961,7 @@ impl Pipeline {
             voltage,
             flags: fl,
         };
-        self.last
+        &self.last
     }
 }
 
@@ -1048,7 +1054,7 @@ mod tests {
             let t = k as Real * 0.01;
             let counts = floor(rig.theta / q) as i64;
             let (th, om) = ramp(t);
-            out = p.step(input(Position::Counts(counts), rig.accel, om, th), 0.01);
+            out = *p.step(input(Position::Counts(counts), rig.accel, om, th), 0.01);
             assert!(out.voltage.is_finite() && fabs(out.voltage) <= cfg.motor.voltage_limit);
             if t < t_loss && t > 1.0 {
                 worst = worst.max(fabs(out.alpha));
@@ -1078,7 +1084,7 @@ mod tests {
             let t = k as Real * 0.01;
             let counts = floor(rig.theta / q) as i64;
             let (th, om) = ramp(t);
-            let out = p.step(input(Position::Counts(counts), rig.accel, om, th), 0.01);
+            let out = *p.step(input(Position::Counts(counts), rig.accel, om, th), 0.01);
             outs.push(out);
             let grip = if t < t_loss { 1.0 } else { 0.05 };
             rig.step(out.voltage, grip, 3.0, 1e-4, 100);
@@ -1262,13 +1268,19 @@ mod tests {
                 0.01,
             );
         }
-        let before = format!("{p:?}");
+        // Everything stays as it was, except that the held output (what
+        // `last_output` and the step return) now carries the BAD_DT flag.
+        let mut expected = p;
+        expected.last.flags = BAD_DT;
+        let expected = format!("{expected:?}");
+        let last = *p.last_output();
         for dt in [0.0, -0.01, Real::NAN, Real::INFINITY, 5.0] {
-            let out = p.step(input(Position::Counts(9999), 5.0, 3.0, 3.0), dt);
+            let out = *p.step(input(Position::Counts(9999), 5.0, 3.0, 3.0), dt);
             assert_eq!(out.flags, BAD_DT);
-            assert_eq!(out.voltage, p.last_output().voltage);
+            assert_eq!(out.voltage, last.voltage);
+            assert_eq!(format!("{out:?}"), format!("{:?}", p.last_output()));
         }
-        assert_eq!(before, format!("{p:?}"));
+        assert_eq!(expected, format!("{p:?}"));
     }
 
     #[test]

@@ -945,7 +945,7 @@ pub unsafe extern "C" fn tr_pipeline_step(
             return TR_ERR_NOT_INITIALIZED;
         };
         let o = pipeline.step(input_from_c(input), r(dt));
-        *out = output_to_c(&o);
+        *out = output_to_c(o);
         TR_OK
     })
 }
@@ -1202,7 +1202,7 @@ mod tests {
                 TR_OK
             );
             let o = rust.step(input_from_c(&input), r(dt));
-            let expect = output_to_c(&o);
+            let expect = output_to_c(o);
             assert_eq!(format!("{out:?}"), format!("{expect:?}"), "step {k}");
             assert!(out.voltage.is_finite() && out.voltage.abs() <= c.motor.voltage_limit);
         }

@@ -43,7 +43,7 @@
 //! the thesis's ε = 0.1).
 use crate::error::{check_positive, check_range, ConfigError};
 use crate::flags;
-use crate::math::{clamp_sym, fabs, tanh};
+use crate::math::{all_finite3, clamp_sym, fabs, tanh};
 use crate::Real;
 
 /// The voltage-driven motor seen as a torque source: `τ = K·u` with `|u| ≤ u_max`.
@@ -110,13 +110,18 @@ impl Actuator {
     #[inline]
     pub fn command(&self, torque: Real) -> ActuatorCommand {
         let limit = self.torque_limit();
-        let applied = clamp_sym(torque, limit);
+        // One comparison when nothing is clipped (NaN fails it: 0, saturated).
+        let (applied, saturated) = if fabs(torque) <= limit {
+            (torque, false)
+        } else {
+            (clamp_sym(torque, limit), true)
+        };
         // The second clamp only absorbs the rounding of the division.
         let voltage = clamp_sym(applied / self.torque_per_volt, self.voltage_limit);
         ActuatorCommand {
             torque: applied,
             voltage,
-            saturated: torque.is_nan() || fabs(torque) > limit,
+            saturated,
         }
     }
 }
@@ -411,15 +416,16 @@ impl SlidingModeTracker {
             fl |= flags::BAD_DT;
         }
 
-        let mut r = self.reference;
-        for (held, new) in r
-            .iter_mut()
-            .zip([input.theta_ref, input.omega_ref, input.accel_ref])
-        {
-            if new.is_finite() {
-                *held = new;
-            } else {
-                fl |= flags::MISSING_REFERENCE;
+        let new = [input.theta_ref, input.omega_ref, input.accel_ref];
+        let mut r = new;
+        if !all_finite3(new) {
+            r = self.reference;
+            for (held, new) in r.iter_mut().zip(new) {
+                if new.is_finite() {
+                    *held = new;
+                } else {
+                    fl |= flags::MISSING_REFERENCE;
+                }
             }
         }
         let [theta_ref, omega_ref, accel_ref] = r;

@@ -446,8 +446,11 @@ pub struct AugmentedKalman {
     last_input: Real,
     gains: Gains<[Real; 2]>,
     gain: [Real; 2],
-    /// (φ, γ) of the step (eq. 15 discretised), by step size.
-    disc: DtMemo<(Real, Real)>,
+    /// (φ, γ, γ·b) of the step (eq. 15 discretised), by step size.
+    disc: DtMemo<(Real, Real, Real)>,
+    /// The model's a = −B̂/Ĵ and b = G/Ĵ (eq. 15), computed once.
+    a: Real,
+    b: Real,
     since_update: Real,
     initialized: bool,
     last: SpeedEstimate,
@@ -462,7 +465,9 @@ impl AugmentedKalman {
             last_input: 0.0,
             gains: Gains::new([0.0, 0.0]),
             gain: [0.0, 0.0],
-            disc: DtMemo::new((0.0, 0.0)),
+            disc: DtMemo::new((0.0, 0.0, 0.0)),
+            a: cfg.model.a(),
+            b: cfg.model.b(),
             since_update: 0.0,
             initialized: false,
             last: SpeedEstimate::default(),
@@ -513,13 +518,14 @@ impl AugmentedKalman {
             self.initialized = true;
         }
         self.since_update += dt;
+        let (a, b) = (self.a, self.b);
         let model = &self.cfg.model;
         // The first row of `AugmentedKalmanConfig::discrete`: ω' = φω + γ(bu + d).
-        let (phi, gamma) = self.disc.get(dt, |t| model.discretize(t));
-        let prior = [
-            phi * self.x[0] + gamma * self.x[1] + gamma * model.b() * u,
-            self.x[1],
-        ];
+        let (phi, gamma, gamma_b) = self.disc.get(dt, |t| {
+            let (phi, gamma) = model.discretize(t);
+            (phi, gamma, gamma * b)
+        });
+        let prior = [phi * self.x[0] + gamma * self.x[1] + gamma_b * u, self.x[1]];
         let mut innovation = 0.0;
         self.x = if have_y {
             innovation = y - prior[0];
@@ -544,7 +550,7 @@ impl AugmentedKalman {
         }
         SpeedEstimate {
             omega: self.x[0],
-            omega_dot: model.a() * self.x[0] + model.b() * u + self.x[1],
+            omega_dot: a * self.x[0] + b * u + self.x[1],
             disturbance: self.x[1],
             innovation,
             flags,
