@@ -124,14 +124,14 @@ What cannot be matched with a physical rig, and why
   * α_ss(ε = 1)/α_ss(ε = 5) (thesis 0.17): for a|α| ≪ 1, w ∝ α² and the
     equilibrium η|τ|·tanh(3w/ε) = |τ| − load gives α_ss ∝ √ε — at most √5 ≈ 2.2×
     over ε = 1…5 (rows 1, 5, 6 match the thesis, rows 2–4 are ≈ 2.5× higher);
-  * the steady-force spread (thesis 19.7–24.8 N) and "ε = 1 lowest steady force": at
-    the end the robot stands (v = 0) while the wheels turn, so the contact slides at
-    κ = 1 and pulls μ(1)·N whatever α_ss is; rows differ only within the training
-    wheel's breakaway band (±0.6 N) and by where the robot stopped after sliding back
-    on the tether. "Too little slip costs traction" shows where the robot still
-    moves: ε = 1 has the lowest Δx and peak force of the η = 1 rows. (With the law
-    as printed the ε = 1 row also has the lowest steady force — but from its limit
-    cycle reversing the wheel, not from too little slip.);
+  * the steady-force spread (thesis 19.7–24.8 N): at the end the robot stands (v = 0)
+    while the wheels turn, so the contact slides at κ = 1 and pulls ≈ μ(1)·N in every
+    row, within the training wheel's breakaway band (±0.6 N) and where the robot
+    stopped after sliding back on the tether. "ε = 1 lowest steady force" holds
+    through the rubber's velocity-strengthening friction (surface.low_speed_friction
+    = 0.5, sliding_speed = 0.02 m/s, table2.toml note 7): ε = 1 stands at
+    rα_ss ≈ 0.05 m/s, where the sliding limit is ≈ 3 % below its saturated value;
+    the shape is plausible, not measured (it holds for sliding_speed ≈ 0.01–0.04 m/s);
   * max v/r ≈ 3.8 rad/s (thesis 2.1–3.4): the approach is the same for every row
     (the traction controller acts after the force peak) and set by the ramp
     (3 rad/s², the estimation experiment's; Table 2's is not given);

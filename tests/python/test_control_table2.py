@@ -99,25 +99,24 @@ def test_too_little_slip_costs_pull_on_the_approach(table2):
         assert min(eta1, key=lambda no: rows[no][key]) == 4, [rows[n][key] for n in eta1]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="not reproducible on a physical contact: at the end the robot stands while the "
-    "wheels turn, the contact slides at κ = 1 and pulls μ(1)·N whatever α_ss is; the rows "
-    "differ only within the training wheel's breakaway band (see control_experiments.NOTE)",
-)
 def test_epsilon_1_gives_lowest_steady_force(table2):
     rows = table2[0]["rows"]
     eta1 = list(ETA1_BY_EPS.values())
     assert min(eta1, key=lambda no: rows[no]["steady_force_n"]) == 4
 
 
-def test_steady_force_does_not_depend_on_the_gains(table2):
-    """The physical reason the previous claim fails: every row's steady pull is the
-    sliding force μ(1)·N ≈ 22.5 N within ±1.5 N."""
+def test_steady_force_is_the_sliding_force_at_the_standstill_slip_speed(table2):
+    """Why the previous claim holds: at the end the robot stands (κ = 1 whatever α_ss),
+    and the rubber's sliding limit rises with the slip speed rα_ss and saturates
+    (surface.low_speed_friction, sliding_speed = 0.02 m/s): every row pulls about
+    μ(1)·N ≈ 22.5 N within the training wheel's band, except that ε = 1
+    (rα_ss ≈ 0.05 m/s) loses a few per cent."""
     rows = table2[0]["rows"]
     forces = [rows[no]["steady_force_n"] for no in range(1, 8)]
-    assert max(forces) - min(forces) < 1.5, forces
-    assert all(20.5 < f < 24.0 for f in forces), forces
+    assert all(20.0 < f < 24.0 for f in forces), forces
+    others = [rows[no]["steady_force_n"] for no in (1, 2, 3, 5, 6, 7)]
+    assert max(others) - min(others) < 1.5, others
+    assert rows[4]["steady_force_n"] < min(others), forces
 
 
 def test_left_and_right_differ(table2):

@@ -844,8 +844,10 @@ fn wheel_init<T: LaneTire>(
     } else {
         10.0
     };
+    // velocity-strengthening friction at standstill: φ = φ₀, μ_eff(κ) = φ₀·μ(κ/φ₀)
+    let phi0 = s.surface.low_speed_friction;
     for p in w.iter_mut() {
-        let mu = preload * p.normal / total / p.normal;
+        let mu = preload * p.normal / total / (p.normal * phi0);
         let kappa = if mu <= 0.0 {
             0.0
         } else if tire.mu(&p.mf, hi0) <= mu {
@@ -862,7 +864,7 @@ fn wheel_init<T: LaneTire>(
             }
             0.5 * (lo + hi)
         };
-        p.deflection = kappa * s.surface.relaxation_length;
+        p.deflection = (phi0 * kappa) * s.surface.relaxation_length;
     }
     Ok(w)
 }
@@ -891,6 +893,8 @@ struct Lanes<'t, T: LaneTire, const L: usize> {
     h_over_sigma: [f64; L],
     damping: [f64; L],
     floor: [f64; L],
+    phi0: [f64; L],
+    inv_sliding_speed: [f64; L],
     res_static: [f64; L],
     res_coulomb: [f64; L],
     res_viscous: [f64; L],
@@ -974,6 +978,8 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
             h_over_sigma: lane(&|s| h / s.surface.relaxation_length),
             damping: lane(&|s| s.surface.contact_damping),
             floor: lane(&|s| s.surface.slip_floor),
+            phi0: lane(&|s| s.surface.low_speed_friction),
+            inv_sliding_speed: lane(&|s| 1.0 / s.surface.sliding_speed),
             res_static: lane(&|s| s.robot.rolling_static + s.terrain.static_resistance),
             res_coulomb: lane(&|s| s.robot.rolling_coulomb + s.terrain.coulomb_resistance),
             res_viscous: lane(&|s| s.robot.rolling_viscous),
@@ -1058,9 +1064,16 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
         for i in 0..2 {
             let mut mu = [0.0; L];
             for l in 0..L {
-                mu[l] = self
-                    .tire
-                    .mu(&self.mf[l][i], self.deflection[i][l] * self.inv_sigma[l]);
+                let slip = self.deflection[i][l] * self.inv_sigma[l];
+                mu[l] = if self.phi0[l] < 1.0 {
+                    // velocity-strengthening friction (plant.rs): φ·μ(κ/φ)
+                    let vs = self.radius[l] * self.omega[i][l] - self.v[l];
+                    let phi =
+                        1.0 - (1.0 - self.phi0[l]) * (-vs.abs() * self.inv_sliding_speed[l]).exp();
+                    phi * self.tire.mu(&self.mf[l][i], slip / phi)
+                } else {
+                    self.tire.mu(&self.mf[l][i], slip)
+                };
             }
             for l in 0..L {
                 let rw = self.radius[l] * self.omega[i][l];

@@ -8,7 +8,9 @@
 //! deflection u with u̇ = (rω − v) − V_n·u/σ, V_n = max(|v|, |rω|, v_ε), and
 //! F = N·μ(u/σ) + d·u̇ (clipped to N·μ_max): in steady rolling u/σ equals the
 //! symmetric slip κ = (rω − v)/V_n, at standstill the contact is a spring-damper
-//! (the robot holds against the tether preload without creep or chatter).
+//! (the robot holds against the tether preload without creep or chatter). Optional
+//! velocity-strengthening rubber friction (`surface.low_speed_friction`, `sliding_speed`):
+//! μ_eff(κ) = φ·μ(κ/φ), φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s).
 use crate::scenario::{Scenario, ScenarioError};
 use traction_core::tire::{normalized_slip, MagicFormula};
 
@@ -75,6 +77,8 @@ pub struct Plant {
     sigma: f64,
     damping: f64,
     floor: f64,
+    phi0: f64,
+    sliding_speed: f64,
     res_static: f64,
     res_coulomb: f64,
     res_viscous: f64,
@@ -134,7 +138,8 @@ impl Plant {
         let total_normal = right.normal + left.normal;
         for (st, p) in ws.iter_mut().zip([&right, &left]) {
             let share = preload * p.normal / total_normal;
-            let kappa = invert_mu(&p.mf, share / p.normal, p.peak_slip);
+            let phi0 = s.surface.low_speed_friction;
+            let kappa = phi0 * invert_mu(&p.mf, share / (p.normal * phi0), p.peak_slip);
             st.deflection = kappa * s.surface.relaxation_length;
             st.force = share;
         }
@@ -152,6 +157,8 @@ impl Plant {
             sigma: s.surface.relaxation_length,
             damping: s.surface.contact_damping,
             floor: s.surface.slip_floor,
+            phi0: s.surface.low_speed_friction,
+            sliding_speed: s.surface.sliding_speed,
             res_static: s.robot.rolling_static + s.terrain.static_resistance,
             res_coulomb: s.robot.rolling_coulomb + s.terrain.coulomb_resistance,
             res_viscous: s.robot.rolling_viscous,
@@ -243,8 +250,16 @@ impl Plant {
             let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
             let normal = p.normal * self.normal_scale[i];
             let limit = normal * grip * p.mf.d;
-            let f = (normal * grip * tire.mu(p, s.deflection / self.sigma) + self.damping * rate)
-                .clamp(-limit, limit);
+            let slip = s.deflection / self.sigma;
+            let mu = if self.phi0 < 1.0 {
+                let phi = 1.0
+                    - (1.0 - self.phi0)
+                        * (-(r * s.omega - self.v).abs() / self.sliding_speed).exp();
+                phi * tire.mu(p, slip / phi)
+            } else {
+                tire.mu(p, slip)
+            };
+            let f = (normal * grip * mu + self.damping * rate).clamp(-limit, limit);
             forces[i] = f;
             let drive = p.k * u[i] - p.b * s.omega - r * f;
             let omega = karnopp(s.omega, drive, p.coulomb, p.stiction, p.j, h, STICK_BAND_W);
@@ -359,5 +374,47 @@ fn karnopp(
         0.0
     } else {
         next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sliding force of both wheels with the robot held at standstill (v = 0) and
+    /// the wheels at rim speed `rim` [m/s], after the tread deflection settled.
+    fn standstill_force(toml: &str, rim: f64) -> f64 {
+        let s = Scenario::from_toml(toml).unwrap();
+        let mut p = Plant::new(&s).unwrap();
+        let h = 1e-4;
+        for _ in 0..20_000 {
+            for st in p.ws.iter_mut() {
+                st.omega = rim / p.radius;
+            }
+            p.v = 0.0;
+            p.step([0.0, 0.0], h);
+        }
+        p.ws[0].force + p.ws[1].force
+    }
+
+    #[test]
+    fn velocity_strengthening_friction_rises_then_saturates_at_standstill() {
+        let base = "[tether]\nenabled = false\n";
+        let vsf = "[surface]\nlow_speed_friction = 0.5\nsliding_speed = 0.02\n\
+                   [tether]\nenabled = false\n";
+        // default: κ = 1 at standstill whatever the slip speed (to the wheel's
+        // deceleration within one step, which the test does not hold)
+        let (a, b) = (standstill_force(base, 0.05), standstill_force(base, 0.35));
+        assert!((a - b).abs() < 2e-3 * a, "{a} {b}");
+        // velocity strengthening: lower at 0.05 m/s, saturated by 0.12 m/s
+        let f = [0.02, 0.05, 0.12, 0.35].map(|r| standstill_force(vsf, r));
+        assert!(
+            f[0] < f[1] && f[1] < f[2] && f[2] <= f[3] * (1.0 + 1e-9),
+            "{f:?}"
+        );
+        assert!(
+            f[1] < 0.97 * b && f[2] > 0.99 * b && (f[3] - b).abs() < 2e-3 * b,
+            "{f:?} {b}"
+        );
     }
 }

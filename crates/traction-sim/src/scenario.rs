@@ -208,6 +208,15 @@ pub struct Surface {
     /// deviation of a Gaussian draw per wheel and seed (clipped at ±3σ) [-],
     /// [0, 0.3]. Default 0.02: no two runs on a real carpet are the same.
     pub peak_friction_spread: f64,
+    /// Peak friction at vanishing sliding speed, relative to D [-], [0.05, 1]:
+    /// rubber's velocity-strengthening friction. The curve is scaled about the
+    /// origin, μ_eff(κ) = φ·μ(κ/φ) with φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s), so the
+    /// initial slope (tread stiffness) is kept and only the sliding limit depends
+    /// on the slip speed. Default 1 (no dependence).
+    pub low_speed_friction: f64,
+    /// Characteristic slip speed v_s of `low_speed_friction` [m/s], [1e-4, 10].
+    /// Default 0.02.
+    pub sliding_speed: f64,
 }
 
 impl Default for Surface {
@@ -222,6 +231,8 @@ impl Default for Surface {
             contact_damping: 40.0,
             slip_floor: 0.002,
             peak_friction_spread: 0.02,
+            low_speed_friction: 1.0,
+            sliding_speed: 0.02,
         }
     }
 }
@@ -910,6 +921,13 @@ impl Scenario {
         check("surface.relaxation_length", s.relaxation_length, 1e-4, 1.0)?;
         check("surface.contact_damping", s.contact_damping, 0.0, 1e4)?;
         check("surface.slip_floor", s.slip_floor, 1e-5, 0.1)?;
+        check(
+            "surface.low_speed_friction",
+            s.low_speed_friction,
+            0.05,
+            1.0,
+        )?;
+        check("surface.sliding_speed", s.sliding_speed, 1e-4, 10.0)?;
         check(
             "surface.peak_friction_spread",
             s.peak_friction_spread,
