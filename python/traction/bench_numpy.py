@@ -57,6 +57,8 @@ class Rig:
     sigma: float
     damping: float
     floor: float
+    phi0: float  # velocity-strengthening friction: φ at zero slip speed [-] (1 = off)
+    sliding_speed: float  # its slip-speed scale v_s [m/s]
     res_static: float
     res_coulomb: float
     res_viscous: float
@@ -87,9 +89,16 @@ def rig_from_scenario(s: dict) -> Rig:
     Rig
     """
     presets = {"carpet": (6.0, 1.3, 0.58, 0.0), "sand": (4.0, 1.4, 0.22, 0.0)}
+    # (φ₀, v_s) of the presets (scenario.rs CARPET_VELOCITY_STRENGTHENING; sand: off)
+    vs_presets = {"carpet": (0.5, 0.02), "sand": (1.0, 0.02)}
     su = s["surface"]
     p = presets[su["preset"]]
     mf = tuple(float(su[k]) if su.get(k) is not None else p[i] for i, k in enumerate("bcde"))
+    vs_p = vs_presets[su["preset"]]
+    phi0, v_s = (
+        float(su[k]) if su.get(k) is not None else vs_p[i]
+        for i, k in enumerate(("low_speed_friction", "sliding_speed"))
+    )
     m, mm, rb, te = s["motor"], s["mismatch"], s["robot"], s["terrain"]
     c = s["controller"]
     if c["kind"] != "output_feedback" or c["traction"]["kind"] != "none":
@@ -131,6 +140,8 @@ def rig_from_scenario(s: dict) -> Rig:
         sigma=su["relaxation_length"],
         damping=su["contact_damping"],
         floor=su["slip_floor"],
+        phi0=phi0,
+        sliding_speed=v_s,
         res_static=rb["rolling_static"] + te["static_resistance"],
         res_coulomb=rb["rolling_coulomb"] + te["coulomb_resistance"],
         res_viscous=rb["rolling_viscous"],
@@ -167,6 +178,15 @@ def _mu(mf: tuple[float, float, float, float], d: np.ndarray, slip: np.ndarray) 
     # E = 0 (both shipped surfaces): φ = Bκ exactly, one arctan fewer.
     phi = bx if e == 0.0 else bx - e * (bx - np.arctan(bx))
     return d * np.sin(c * np.arctan(phi))
+
+
+def _mu_eff(rig: Rig, d: np.ndarray, slip: np.ndarray, slip_speed: np.ndarray) -> np.ndarray:
+    """μ with the velocity-strengthening sliding limit (plant.rs): φ·μ(κ/φ),
+    φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s); μ itself when φ₀ = 1."""
+    if rig.phi0 >= 1.0:
+        return _mu(rig.mf, d, slip)
+    phi = 1.0 - (1.0 - rig.phi0) * np.exp(-np.abs(slip_speed) / rig.sliding_speed)
+    return phi * _mu(rig.mf, d, slip / phi)
 
 
 def _peak_slip(mf: tuple[float, float, float, float]) -> float:
@@ -212,7 +232,8 @@ def _initial_state(rig: Rig, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     normal = np.array(rig.normal)[:, None]
     preload = float(_tether_static(rig, np.zeros(1))[0]) if rig.tether else 0.0
     share = preload * normal / normal.sum()
-    mu = np.broadcast_to(share / normal, (2, n))
+    # at standstill φ = φ₀: μ_eff(κ) = φ₀·μ(κ/φ₀) = share/N
+    mu = np.broadcast_to(share / (normal * rig.phi0), (2, n))
     peak = _peak_slip(rig.mf)
     hi0 = peak if math.isfinite(peak) else 10.0
     lo = np.zeros((2, n))
@@ -225,7 +246,7 @@ def _initial_state(rig: Rig, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     kappa = 0.5 * (lo + hi)
     kappa = np.where(_mu(rig.mf, d, np.full((2, n), hi0)) <= mu, hi0, kappa)
     kappa = np.where(mu <= 0.0, 0.0, kappa)
-    return kappa * rig.sigma, np.broadcast_to(share, (2, n)).copy()
+    return rig.phi0 * kappa * rig.sigma, np.broadcast_to(share, (2, n)).copy()
 
 
 def _peaks(rig: Rig, grip: np.ndarray) -> np.ndarray:
@@ -318,7 +339,7 @@ def simulate_batch(rig: Rig, grip: np.ndarray, steady_window: float = 2.0) -> di
             rw = r * omega
             vn = np.maximum(np.maximum(vabs, np.abs(rw)), rig.floor)
             rate = (rw - v) - vn * defl / rig.sigma
-            mu = _mu(rig.mf, d, defl / rig.sigma)
+            mu = _mu_eff(rig, d, defl / rig.sigma, rw - v)
             f = np.clip(normal * mu + rig.damping * rate, -limit0, limit0)
             drive = k * u - b * omega - r * f
             omega = _karnopp(omega, drive, coulomb, stiction, rig.inertia, h, STICK_BAND_W)
@@ -409,8 +430,11 @@ def simulate_ivp(
             rw = r * om
             vn = max(abs(v), abs(rw), rig.floor)
             rate = (rw - v) - vn * de / rig.sigma
-            bx = b_ * de / rig.sigma
-            mu = d[i] * math.sin(c_ * math.atan(bx - e_ * (bx - math.atan(bx))))
+            phi = 1.0
+            if rig.phi0 < 1.0:
+                phi = 1.0 - (1.0 - rig.phi0) * math.exp(-abs(rw - v) / rig.sliding_speed)
+            bx = b_ * de / rig.sigma / phi
+            mu = phi * d[i] * math.sin(c_ * math.atan(bx - e_ * (bx - math.atan(bx))))
             lim = normal[i] * d[i]
             f = min(max(normal[i] * mu + rig.damping * rate, -lim), lim)
             forces += f

@@ -128,8 +128,8 @@ What cannot be matched with a physical rig, and why
     while the wheels turn, so the contact slides at κ = 1 and pulls ≈ μ(1)·N in every
     row, within the training wheel's breakaway band (±0.6 N) and where the robot
     stopped after sliding back on the tether. "ε = 1 lowest steady force" holds
-    through the rubber's velocity-strengthening friction (surface.low_speed_friction
-    = 0.5, sliding_speed = 0.02 m/s, table2.toml note 7): ε = 1 stands at
+    through the rubber's velocity-strengthening friction (carpet preset:
+    low_speed_friction = 0.5, sliding_speed = 0.02 m/s, table2.toml note 7): ε = 1 stands at
     rα_ss ≈ 0.05 m/s, where the sliding limit is ≈ 3 % below its saturated value;
     the shape is plausible, not measured (it holds for sliding_speed ≈ 0.01–0.04 m/s);
   * max v/r ≈ 3.8 rad/s (thesis 2.1–3.4): the approach is the same for every row

@@ -92,6 +92,8 @@ def test_sim_command_writes_outputs(tmp_path, capsys):
         ("[surface]\npreset = 'ice'\n", "surface.preset"),
         ("[timing]\nplant_rate = 1000.0\ncontrol_rate = 300.0\n", "timing.control_rate"),
         ("[surface]\nrelaxation_length = 0.0002\n", "plant_rate"),
+        ("[surface]\nlow_speed_friction = 1.5\n", "surface.low_speed_friction"),
+        ("[surface]\nsliding_speed = 0.0\n", "surface.sliding_speed"),
     ],
 )
 def test_bad_scenario_is_one_clear_error(tmp_path, body, needle):

@@ -845,7 +845,7 @@ fn wheel_init<T: LaneTire>(
         10.0
     };
     // velocity-strengthening friction at standstill: φ = φ₀, μ_eff(κ) = φ₀·μ(κ/φ₀)
-    let phi0 = s.surface.low_speed_friction;
+    let phi0 = s.velocity_strengthening().0;
     for p in w.iter_mut() {
         let mu = preload * p.normal / total / (p.normal * phi0);
         let kappa = if mu <= 0.0 {
@@ -894,7 +894,7 @@ struct Lanes<'t, T: LaneTire, const L: usize> {
     damping: [f64; L],
     floor: [f64; L],
     phi0: [f64; L],
-    inv_sliding_speed: [f64; L],
+    sliding_speed: [f64; L],
     res_static: [f64; L],
     res_coulomb: [f64; L],
     res_viscous: [f64; L],
@@ -978,8 +978,8 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
             h_over_sigma: lane(&|s| h / s.surface.relaxation_length),
             damping: lane(&|s| s.surface.contact_damping),
             floor: lane(&|s| s.surface.slip_floor),
-            phi0: lane(&|s| s.surface.low_speed_friction),
-            inv_sliding_speed: lane(&|s| 1.0 / s.surface.sliding_speed),
+            phi0: lane(&|s| s.velocity_strengthening().0),
+            sliding_speed: lane(&|s| s.velocity_strengthening().1),
             res_static: lane(&|s| s.robot.rolling_static + s.terrain.static_resistance),
             res_coulomb: lane(&|s| s.robot.rolling_coulomb + s.terrain.coulomb_resistance),
             res_viscous: lane(&|s| s.robot.rolling_viscous),
@@ -1068,8 +1068,9 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
                 mu[l] = if self.phi0[l] < 1.0 {
                     // velocity-strengthening friction (plant.rs): φ·μ(κ/φ)
                     let vs = self.radius[l] * self.omega[i][l] - self.v[l];
+                    // the same operations as plant.rs (bit-identical runs)
                     let phi =
-                        1.0 - (1.0 - self.phi0[l]) * (-vs.abs() * self.inv_sliding_speed[l]).exp();
+                        1.0 - (1.0 - self.phi0[l]) * (-vs.abs() / self.sliding_speed[l]).exp();
                     phi * self.tire.mu(&self.mf[l][i], slip / phi)
                 } else {
                     self.tire.mu(&self.mf[l][i], slip)

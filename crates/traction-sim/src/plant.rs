@@ -138,7 +138,7 @@ impl Plant {
         let total_normal = right.normal + left.normal;
         for (st, p) in ws.iter_mut().zip([&right, &left]) {
             let share = preload * p.normal / total_normal;
-            let phi0 = s.surface.low_speed_friction;
+            let phi0 = s.velocity_strengthening().0;
             let kappa = phi0 * invert_mu(&p.mf, share / (p.normal * phi0), p.peak_slip);
             st.deflection = kappa * s.surface.relaxation_length;
             st.force = share;
@@ -157,8 +157,8 @@ impl Plant {
             sigma: s.surface.relaxation_length,
             damping: s.surface.contact_damping,
             floor: s.surface.slip_floor,
-            phi0: s.surface.low_speed_friction,
-            sliding_speed: s.surface.sliding_speed,
+            phi0: s.velocity_strengthening().0,
+            sliding_speed: s.velocity_strengthening().1,
             res_static: s.robot.rolling_static + s.terrain.static_resistance,
             res_coulomb: s.robot.rolling_coulomb + s.terrain.coulomb_resistance,
             res_viscous: s.robot.rolling_viscous,
@@ -399,10 +399,10 @@ mod tests {
 
     #[test]
     fn velocity_strengthening_friction_rises_then_saturates_at_standstill() {
-        let base = "[tether]\nenabled = false\n";
-        let vsf = "[surface]\nlow_speed_friction = 0.5\nsliding_speed = 0.02\n\
-                   [tether]\nenabled = false\n";
-        // default: κ = 1 at standstill whatever the slip speed (to the wheel's
+        let base = "[surface]\nlow_speed_friction = 1.0\n[tether]\nenabled = false\n";
+        // the carpet preset: φ₀ = 0.5, v_s = 0.02 m/s
+        let vsf = "[tether]\nenabled = false\n";
+        // switched off: κ = 1 at standstill whatever the slip speed (to the wheel's
         // deceleration within one step, which the test does not hold)
         let (a, b) = (standstill_force(base, 0.05), standstill_force(base, 0.35));
         assert!((a - b).abs() < 2e-3 * a, "{a} {b}");

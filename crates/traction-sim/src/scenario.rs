@@ -183,6 +183,15 @@ impl Default for Mismatch {
     }
 }
 
+/// The carpet preset's velocity-strengthening friction (φ₀, v_s [m/s]): at a
+/// vanishing slip speed the rubber's sliding limit is half its peak and it
+/// saturates over a few cm/s. A plausible shape for rubber on carpet (docs/model.md),
+/// not a measurement: the thesis gives no friction-vs-speed data. It matters only
+/// where the contact slides slowly (the robot standing on the tether while the
+/// wheels turn at ≈ 1 rad/s, Table 2's ε = 1 row); rolling at the force peak the
+/// slip speed is ≳ 0.07 m/s and φ ≥ 0.985.
+pub const CARPET_VELOCITY_STRENGTHENING: (f64, f64) = (0.5, 0.02);
+
 /// Tire/terrain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -208,15 +217,17 @@ pub struct Surface {
     /// deviation of a Gaussian draw per wheel and seed (clipped at ±3σ) [-],
     /// [0, 0.3]. Default 0.02: no two runs on a real carpet are the same.
     pub peak_friction_spread: f64,
-    /// Peak friction at vanishing sliding speed, relative to D [-], [0.05, 1]:
-    /// rubber's velocity-strengthening friction. The curve is scaled about the
-    /// origin, μ_eff(κ) = φ·μ(κ/φ) with φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s), so the
-    /// initial slope (tread stiffness) is kept and only the sliding limit depends
-    /// on the slip speed. Default 1 (no dependence).
-    pub low_speed_friction: f64,
-    /// Characteristic slip speed v_s of `low_speed_friction` [m/s], [1e-4, 10].
-    /// Default 0.02.
-    pub sliding_speed: f64,
+    /// Peak friction at vanishing sliding speed, relative to D [-], [0.05, 1]
+    /// (None = preset: carpet 0.5, sand 1): rubber's velocity-strengthening
+    /// friction (Grosch 1963: the friction of rubber rises with the sliding speed).
+    /// The curve is scaled about the origin, μ_eff(κ) = φ·μ(κ/φ) with
+    /// φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s), so the initial slope (tread stiffness)
+    /// is kept and only the sliding limit depends on the slip speed. 1 = no
+    /// dependence (sand: the shear of the grains, not rubber sliding, limits it).
+    pub low_speed_friction: Option<f64>,
+    /// Characteristic slip speed v_s of `low_speed_friction` [m/s], [1e-4, 10]
+    /// (None = preset: 0.02).
+    pub sliding_speed: Option<f64>,
 }
 
 impl Default for Surface {
@@ -231,8 +242,8 @@ impl Default for Surface {
             contact_damping: 40.0,
             slip_floor: 0.002,
             peak_friction_spread: 0.02,
-            low_speed_friction: 1.0,
-            sliding_speed: 0.02,
+            low_speed_friction: None,
+            sliding_speed: None,
         }
     }
 }
@@ -871,6 +882,19 @@ impl Scenario {
         )?)
     }
 
+    /// The surface's velocity-strengthening friction (φ₀, v_s): preset + overrides
+    /// (see [`Surface::low_speed_friction`]).
+    pub fn velocity_strengthening(&self) -> (f64, f64) {
+        let (phi0, vs) = match self.surface.preset.as_str() {
+            "carpet" => CARPET_VELOCITY_STRENGTHENING,
+            _ => (1.0, 0.02),
+        };
+        (
+            self.surface.low_speed_friction.unwrap_or(phi0),
+            self.surface.sliding_speed.unwrap_or(vs),
+        )
+    }
+
     /// Validate every field; also refuse step sizes that would make the explicit
     /// integration unstable (the stiffest mode of the contact and motor).
     pub fn validate(&self) -> Result<(), ScenarioError> {
@@ -921,13 +945,9 @@ impl Scenario {
         check("surface.relaxation_length", s.relaxation_length, 1e-4, 1.0)?;
         check("surface.contact_damping", s.contact_damping, 0.0, 1e4)?;
         check("surface.slip_floor", s.slip_floor, 1e-5, 0.1)?;
-        check(
-            "surface.low_speed_friction",
-            s.low_speed_friction,
-            0.05,
-            1.0,
-        )?;
-        check("surface.sliding_speed", s.sliding_speed, 1e-4, 10.0)?;
+        let (phi0, vs) = self.velocity_strengthening();
+        check("surface.low_speed_friction", phi0, 0.05, 1.0)?;
+        check("surface.sliding_speed", vs, 1e-4, 10.0)?;
         check(
             "surface.peak_friction_spread",
             s.peak_friction_spread,
@@ -1045,5 +1065,29 @@ impl Scenario {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The velocity-strengthening friction comes from the preset (carpet on, sand
+    /// off) unless the file sets it; a value out of range names its field.
+    #[test]
+    fn velocity_strengthening_from_preset_or_file() {
+        let carpet = Scenario::from_toml("").unwrap();
+        assert_eq!(
+            carpet.velocity_strengthening(),
+            CARPET_VELOCITY_STRENGTHENING
+        );
+        let sand = Scenario::from_toml("[surface]\npreset = \"sand\"\n").unwrap();
+        assert_eq!(sand.velocity_strengthening().0, 1.0);
+        let own =
+            Scenario::from_toml("[surface]\nlow_speed_friction = 0.8\nsliding_speed = 0.05\n")
+                .unwrap();
+        assert_eq!(own.velocity_strengthening(), (0.8, 0.05));
+        let e = Scenario::from_toml("[surface]\nlow_speed_friction = 0.01\n").unwrap_err();
+        assert_eq!(e.field, "surface.low_speed_friction");
     }
 }
