@@ -1062,19 +1062,21 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
         }
         let mut force = [[0.0; L]; 2];
         for i in 0..2 {
+            // Velocity-strengthening friction (plant.rs): μ_eff = φ·μ(κ/φ). Branch-free
+            // (φ₀ = 1 gives φ = 1 exactly, μ_eff = μ bit for bit) and in its own lane
+            // loop, so that it vectorises.
+            let mut phi = [0.0; L];
+            for l in 0..L {
+                let vs = self.radius[l] * self.omega[i][l] - self.v[l];
+                // the same operations as plant.rs (bit-identical runs)
+                phi[l] = 1.0
+                    - (1.0 - self.phi0[l])
+                        * crate::plant::exp_nonpositive(-vs.abs() / self.sliding_speed[l]);
+            }
             let mut mu = [0.0; L];
             for l in 0..L {
                 let slip = self.deflection[i][l] * self.inv_sigma[l];
-                mu[l] = if self.phi0[l] < 1.0 {
-                    // velocity-strengthening friction (plant.rs): φ·μ(κ/φ)
-                    let vs = self.radius[l] * self.omega[i][l] - self.v[l];
-                    // the same operations as plant.rs (bit-identical runs)
-                    let phi =
-                        1.0 - (1.0 - self.phi0[l]) * (-vs.abs() / self.sliding_speed[l]).exp();
-                    phi * self.tire.mu(&self.mf[l][i], slip / phi)
-                } else {
-                    self.tire.mu(&self.mf[l][i], slip)
-                };
+                mu[l] = phi[l] * self.tire.mu(&self.mf[l][i], slip / phi[l]);
             }
             for l in 0..L {
                 let rw = self.radius[l] * self.omega[i][l];

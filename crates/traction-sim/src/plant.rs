@@ -254,7 +254,7 @@ impl Plant {
             let mu = if self.phi0 < 1.0 {
                 let phi = 1.0
                     - (1.0 - self.phi0)
-                        * (-(r * s.omega - self.v).abs() / self.sliding_speed).exp();
+                        * exp_nonpositive(-(r * s.omega - self.v).abs() / self.sliding_speed);
                 phi * tire.mu(p, slip / phi)
             } else {
                 tire.mu(p, slip)
@@ -377,9 +377,67 @@ fn karnopp(
     }
 }
 
+/// e^x for x ≤ 0 — the velocity-strengthening factor's exponential — without a
+/// branch, a table or a call, so that the lean batch's 8-lane loop vectorises (a
+/// libm call per lane cost a third of its throughput). x = k·ln2 + r with
+/// |r| ≤ ln2/2, e^r by its Taylor series to r¹² (truncation < 2e-16), 2^k put into
+/// the exponent bits. Relative error ≤ 4e-16 (tested against `f64::exp`) for
+/// x ≥ −700; below, and for NaN, the result is e^−700 ≈ 1e-304 (φ cannot tell it
+/// from 0). The plant and the lean batch both use it, so they stay bit-identical.
+#[inline(always)]
+pub(crate) fn exp_nonpositive(x: f64) -> f64 {
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding it rounds to an integer
+    let ln2_hi = f64::from_bits(0x3fe6_2e42_fee0_0000); // 21 trailing zero bits
+    let ln2_lo = f64::from_bits(0x3dea_39ef_3579_3c76);
+    let x = x.max(-700.0);
+    let kd = x * core::f64::consts::LOG2_E + SHIFT;
+    // round(x/ln2) from the low mantissa bits (no float→int conversion: vectorises)
+    let k = kd.to_bits() as i64 - SHIFT.to_bits() as i64;
+    let kf = kd - SHIFT;
+    let r = (x - kf * ln2_hi) - kf * ln2_lo;
+    let mut p = 1.0 / 479_001_600.0; // 1/12!
+    for d in [
+        39_916_800.0,
+        3_628_800.0,
+        362_880.0,
+        40_320.0,
+        5_040.0,
+        720.0,
+        120.0,
+        24.0,
+        6.0,
+        2.0,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + 1.0 / d;
+    }
+    p * f64::from_bits(((k + 1023) as u64) << 52)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_nonpositive_matches_std() {
+        let mut worst: f64 = 0.0;
+        let n = 400_000;
+        for i in 0..=n {
+            // log-spaced |x| from 1e-12 to 700, and linear over [−40, 0]
+            for x in [
+                -(10f64.powf(-12.0 + 14.845 * i as f64 / n as f64)),
+                -40.0 * i as f64 / n as f64,
+            ] {
+                let (got, want) = (exp_nonpositive(x), x.exp());
+                worst = worst.max((got - want).abs() / want);
+            }
+        }
+        assert!(worst <= 4e-16, "relative error {worst:e}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-0.0), 1.0);
+        assert!(exp_nonpositive(-1e6) > 0.0 && exp_nonpositive(-1e6) < 1e-300);
+    }
 
     /// Sliding force of both wheels with the robot held at standstill (v = 0) and
     /// the wheels at rim speed `rim` [m/s], after the tread deflection settled.
