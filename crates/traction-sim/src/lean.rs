@@ -1062,16 +1062,12 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
         }
         let mut force = [[0.0; L]; 2];
         for i in 0..2 {
-            // Velocity-strengthening friction (plant.rs): μ_eff = φ·μ(κ/φ). Branch-free
-            // (φ₀ = 1 gives φ = 1 exactly, μ_eff = μ bit for bit) and in its own lane
-            // loop, so that it vectorises.
+            // Velocity-strengthening friction (plant.rs): μ_eff = φ·μ(κ/φ), φ in its
+            // own branch-free lane loop, so that it vectorises.
             let mut phi = [0.0; L];
             for l in 0..L {
                 let vs = self.radius[l] * self.omega[i][l] - self.v[l];
-                // the same operations as plant.rs (bit-identical runs)
-                phi[l] = 1.0
-                    - (1.0 - self.phi0[l])
-                        * crate::plant::exp_nonpositive(-vs.abs() / self.sliding_speed[l]);
+                phi[l] = crate::plant::sliding_factor(self.phi0[l], vs, self.sliding_speed[l]);
             }
             let mut mu = [0.0; L];
             for l in 0..L {

@@ -8,9 +8,9 @@
 //! deflection u with u̇ = (rω − v) − V_n·u/σ, V_n = max(|v|, |rω|, v_ε), and
 //! F = N·μ(u/σ) + d·u̇ (clipped to N·μ_max): in steady rolling u/σ equals the
 //! symmetric slip κ = (rω − v)/V_n, at standstill the contact is a spring-damper
-//! (the robot holds against the tether preload without creep or chatter). Optional
-//! velocity-strengthening rubber friction (`surface.low_speed_friction`, `sliding_speed`):
-//! μ_eff(κ) = φ·μ(κ/φ), φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s).
+//! (the robot holds against the tether preload without creep or chatter). The
+//! rubber's velocity-strengthening friction (carpet preset; `surface.low_speed_friction`,
+//! `sliding_speed`): μ_eff(κ) = φ·μ(κ/φ), φ = 1 − (1 − φ₀)·exp(−|rω − v|/v_s).
 use crate::scenario::{Scenario, ScenarioError};
 use traction_core::tire::{normalized_slip, MagicFormula};
 
@@ -250,15 +250,8 @@ impl Plant {
             let rate = (r * s.omega - self.v) - vn * s.deflection / self.sigma;
             let normal = p.normal * self.normal_scale[i];
             let limit = normal * grip * p.mf.d;
-            let slip = s.deflection / self.sigma;
-            let mu = if self.phi0 < 1.0 {
-                let phi = 1.0
-                    - (1.0 - self.phi0)
-                        * exp_nonpositive(-(r * s.omega - self.v).abs() / self.sliding_speed);
-                phi * tire.mu(p, slip / phi)
-            } else {
-                tire.mu(p, slip)
-            };
+            let phi = sliding_factor(self.phi0, r * s.omega - self.v, self.sliding_speed);
+            let mu = phi * tire.mu(p, s.deflection / self.sigma / phi);
             let f = (normal * grip * mu + self.damping * rate).clamp(-limit, limit);
             forces[i] = f;
             let drive = p.k * u[i] - p.b * s.omega - r * f;
@@ -375,6 +368,14 @@ fn karnopp(
     } else {
         next
     }
+}
+
+/// The velocity-strengthening factor φ = 1 − (1 − φ₀)·exp(−|slip speed|/v_s) ∈ [φ₀, 1]
+/// (μ_eff(κ) = φ·μ(κ/φ)); exactly 1 for φ₀ = 1, so that μ_eff = μ bit for bit. One
+/// function for the plant and the lean batch: their runs stay bit-identical.
+#[inline(always)]
+pub(crate) fn sliding_factor(phi0: f64, slip_speed: f64, sliding_speed: f64) -> f64 {
+    1.0 - (1.0 - phi0) * exp_nonpositive(-slip_speed.abs() / sliding_speed)
 }
 
 /// e^x for x ≤ 0 — the velocity-strengthening factor's exponential — without a
