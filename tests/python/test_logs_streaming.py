@@ -275,3 +275,53 @@ def test_an_error_late_in_the_log_leaves_no_partial_outputs(tmp_path, monkeypatc
         analyze(bag, robot, chunk_steps=500, read_rows=500, out_dir=out, plots=False)
     assert sum(written) > 1000  # results were being written when the corruption came
     assert not out.exists() or not any(out.iterdir())
+
+
+def _imu_silent_csv(tmp_path, n, silent, name):
+    """A CSV log of n rows at 100 Hz whose accelerometer column is empty over the rows
+    `silent` (a slice): the IMU, the timeline's reference stream, stops while the
+    wheels go on."""
+    path, robot = _bench_like_csv(tmp_path / name, n)
+    lines = path.read_text().splitlines()
+    ia = lines[0].split(",").index("accel.x")
+    for i in range(1 + silent.start, 1 + min(silent.stop, n)):
+        cells = lines[i].split(",")
+        cells[ia] = ""
+        lines[i] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path, robot
+
+
+@pytest.mark.parametrize("silent", [slice(1500, 5500), slice(1500, 6000)])
+def test_silent_reference_stream_chunked_equals_one_pass(tmp_path, silent):
+    """The IMU stops for 40 s mid-log (then resumes), or stops for good: the wheel
+    samples in the silence are counted as not placed — in a timeline gap, or outside the
+    timeline when no step follows — the same whatever the chunks."""
+    path, robot = _imu_silent_csv(tmp_path, 6000, silent, "silent.csv")
+    a = analyze(path, robot, chunk_steps=37, read_rows=37)
+    b = analyze(path, robot, chunk_steps=10**9, read_rows=10**9)
+    c = analyze(read_log(path, robot), robot)
+    _same_analysis(a, b)
+    _same_analysis(a, c)
+    notp = a.timeline_info.wheels["right"].not_placed
+    key = "outside the timeline" if silent.stop >= 6000 else "timeline gap"
+    assert sum(n for k, n in notp.items() if key in k) >= 0.99 * (min(silent.stop, 6000) - 1500)
+
+
+def test_silent_reference_stream_memory_stays_bounded(tmp_path):
+    """While the IMU is silent the held wheel samples and inputs do not pile up: the
+    streamed timeline's peak memory is the same for a 40 s and a 220 s silence."""
+
+    def peak(n, silent, name):
+        path, robot = _imu_silent_csv(tmp_path, n, silent, name)
+
+        def run():
+            for _ in TimelineBuilder(LogReader(path, robot, rows=500), robot):
+                pass
+
+        run()  # warm-up
+        return _peak(run)
+
+    short = peak(6000, slice(1500, 5500), "short.csv")
+    long = peak(24000, slice(1500, 23500), "long.csv")
+    assert long < 1.2 * short, (short, long)

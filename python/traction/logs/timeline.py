@@ -430,9 +430,9 @@ class TimelineBuilder:
     the next step (the nearest-step placement), the input up to it (the hold), the
     accelerometer past it (the interpolation). After iteration :attr:`info` is the
     summary of the timeline and :attr:`grid_prefix` its first PERIOD_INTERVALS + 1
-    steps. Memory is bounded as long as the reference stream goes on: while it is
-    silent (an IMU that stops mid-log while the wheels go on), the samples after its
-    last step wait, until it resumes or the log ends.
+    steps. Memory is bounded, also while the reference stream is silent (an IMU that
+    stops mid-log while the wheels go on): the speed samples that no step can take are
+    counted and dropped as the log goes on.
 
     Parameters
     ----------
@@ -496,6 +496,9 @@ class TimelineBuilder:
         self.still_pending = {w: [] for w in self.names}
         self.max_age: dict[str, float] | None = None
         self.ref_stamps: list[np.ndarray] = []
+        # speed samples dropped while the reference stream was silent, per wheel, by
+        # the step after which the silence began (_drop_in_silence)
+        self.silent: dict[str, dict[int, int]] = {w: {} for w in self.names}
         self.steps_total = 0
         self.last_step: float | None = None
 
@@ -695,6 +698,52 @@ class TimelineBuilder:
         b = self._ready()
         if b > self.done_steps:
             yield from self._window(b)
+        self._drop_in_silence()
+
+    def _drop_in_silence(self) -> None:
+        """While the reference stream is silent (an IMU that stops mid-log while the
+        wheels go on), drop the speed samples that no step can take, so that memory
+        stays bounded; they are counted as :meth:`_place` would count them.
+
+        The next step is at or after the reference stream's horizon h; once
+        h − (last step) exceeds the gap threshold, that interval is a timeline gap, and
+        a sample farther than half a period from both ends is not placed: "timeline
+        gap" if a step follows, "outside the timeline" if the log ends first (decided
+        in :meth:`_finish_info`)."""
+        if self.ref in (None, "uniform") or self.period is None or not len(self.grid):
+            return
+        if not math.isfinite(self.period):
+            return
+        if self.ref == "imu.accel_forward":
+            h = self.acc.horizon
+        else:
+            h = next(
+                self.speed_raw[w].horizon
+                for w in self.names
+                if self.reader.wheels[w].speed == self.ref
+            )
+        g_last = float(self.grid[-1])
+        if not (h - g_last > self.gp * self.period):
+            return
+        margin = self.half * (1 + 1e-6)
+        lo, hi = g_last + margin, h - margin
+        k = self.g_base + len(self.grid) - 1  # the step before the gap
+        for w in self.names:
+            m = self.meas[w]
+            i0 = int(np.searchsorted(m.t, lo, side="right"))
+            i1 = int(np.searchsorted(m.t, hi, side="left"))
+            if i1 > i0:
+                m.t = np.concatenate([m.t[:i0], m.t[i1:]])
+                m.v = np.concatenate([m.v[:i0], m.v[i1:]])
+                self.silent[w][k] = self.silent[w].get(k, 0) + (i1 - i0)
+            # inputs in the silence: a step after it holds the last one (or a later
+            # one), a step before it none of them but the last: keep only that
+            ib = self.inp[w]
+            j0 = int(np.searchsorted(ib.t, lo, side="right"))
+            j1 = int(np.searchsorted(ib.t, hi, side="left"))
+            if j1 - j0 > 1:
+                ib.t = np.concatenate([ib.t[:j0], ib.t[j1 - 1 :]])
+                ib.v = np.concatenate([ib.v[:j0], ib.v[j1 - 1 :]])
 
     def _ready(self) -> int:
         """Steps [done, b) that can be final now (class docstring)."""
@@ -860,6 +909,15 @@ class TimelineBuilder:
         return u
 
     def _finish_info(self) -> None:
+        gap_k, out_k = "no step within half a period (timeline gap)", "outside the timeline"
+        for w in self.names:
+            notp = self.not_placed[w]
+            for k, n in self.silent[w].items():
+                key = gap_k if k < self.steps_total - 1 else out_k
+                notp[key] = notp.get(key, 0) + n
+            # one order whatever the chunks: the order in which _place counts them
+            order = [out_k, gap_k, "two samples in one step (kept the nearer)"]
+            self.not_placed[w] = {k: notp[k] for k in order if k in notp} | notp
         warnings: list[str] = []
         win = self.robot.calibration.stationary_window
         for w in self.names:
