@@ -1050,11 +1050,40 @@ impl<'t, T: LaneTire, const L: usize> Lanes<'t, T, L> {
 
     /// One plant step of every lane with voltages `u[l]`. Kept out of line (one
     /// call per `LANES` plant steps) so that a profile shows it on its own.
+    ///
+    /// On x86-64 with AVX2 (detected once, at run time) the same body is compiled
+    /// with AVX2 enabled: the lane loops vectorise 4 wide instead of 2, also in the
+    /// Python extension, which is built for baseline x86-64. The results are the
+    /// same bits (Rust does not contract a·b + c into an FMA; the tests compare the
+    /// lean runs with `simulate` bit for bit on this machine, which has AVX2).
     #[inline(never)]
+    fn step(&mut self, u: &[[f64; 2]; L], h: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above (the detection is
+            // cached by std: one load and a test).
+            #[allow(unsafe_code)]
+            return unsafe { self.step_avx2(u, h) };
+        }
+        self.step_body(u, h)
+    }
+
+    /// [`Self::step`] compiled with AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn step_avx2(&mut self, u: &[[f64; 2]; L], h: f64) {
+        self.step_body(u, h)
+    }
+
+    #[inline(always)]
     // Index loops over the lanes of several arrays at once: the shape the
     // vectoriser wants.
     #[allow(clippy::needless_range_loop)]
-    fn step(&mut self, u: &[[f64; 2]; L], h: f64) {
+    fn step_body(&mut self, u: &[[f64; 2]; L], h: f64) {
         let inv_h = 1.0 / h;
         let mut grip = [0.0; L];
         for l in 0..L {

@@ -4,7 +4,10 @@
 //! motors, tether, carpet and sand, encoder and accelerometer models) with
 //! ground truth, and the estimator configuration shared with log analysis.
 #![deny(missing_docs)]
-#![forbid(unsafe_code)]
+// No unsafe code, with one audited exception: the lean batch's plant step calls its
+// AVX2-compiled copy after checking at run time that the CPU has AVX2
+// (`lean::Lanes::step`); `deny` rather than `forbid` so that that call can say so.
+#![deny(unsafe_code)]
 
 pub mod batch;
 pub mod control;
