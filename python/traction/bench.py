@@ -828,7 +828,8 @@ def render(res: dict) -> str:
         "",
         f"Goals: ≥ 5× the NumPy batch — **{s['vs_numpy'][best]:.1f}×** "
         f"({'met' if s['vs_numpy'][best] >= 5 else 'not met'}; the Python extension, "
-        f"built for baseline x86-64: {s['vs_numpy']['lean_ideal']:.1f}×); ≥ 100× MuJoCo — "
+        f"built for baseline x86-64, its plant step picking an AVX2 copy at run time: "
+        f"{s['vs_numpy']['lean_ideal']:.1f}×); ≥ 100× MuJoCo — "
         f"**{s['vs_mujoco'][best]:.0f}×** ({'met' if s['vs_mujoco'][best] >= 100 else 'not met'}). "
         '"Built for this CPU": the `lean_batch` program of `crates/traction-bench`, the '
         "same `lean.rs`, compiled with `-C target-cpu=native` (AVX-512 here; NumPy's "
