@@ -33,6 +33,28 @@ gear_ratio = 30.0
 """
 
 
+def write_sim_log(tmp_path, sc, seed: int, kind: str = "csv", **accel):
+    """Simulate scenario `sc` with `seed` and write the run as `traction sim --log
+    csv|rosbag` does; `accel` overrides fields of the robot's [estimator.accel].
+    Returns (path of the log, RobotConfig)."""
+    import dataclasses
+
+    import traction
+    from traction.logs import writers
+
+    run = traction.simulate(sc, seed)
+    robot = writers.sim_robot_config(sc.resolved)
+    if kind == "csv":
+        path = writers.write_sim_log_csv(tmp_path / "log.csv", run, robot)
+    else:
+        path = writers.write_sim_log_bag(tmp_path / "bag", run, robot)
+    if accel:
+        est = dict(robot.estimator)
+        est["accel"] = {**est.get("accel", {}), **accel}
+        robot = dataclasses.replace(robot, estimator=est)
+    return path, robot
+
+
 @pytest.fixture
 def sim_robot():
     """RobotConfig of a two-wheel simulated robot (left wheel mirrored: sign -1)."""

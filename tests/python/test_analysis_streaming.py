@@ -4,11 +4,11 @@ wheels and odometry aiding of v̂ (`[estimator.accel]`)."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
 import pytest
+from conftest import write_sim_log
 
 import traction
 from traction import _native
@@ -177,15 +177,7 @@ def test_event_finder_in_chunks_equals_find_events():
 
 
 def _sim_log(tmp_path, **accel):
-    sc = traction.load_scenario("carpet")
-    run = traction.simulate(sc, 0)
-    robot = writers.sim_robot_config(sc.resolved)
-    path = writers.write_sim_log_csv(tmp_path / "log.csv", run, robot)
-    if accel:
-        est = dict(robot.estimator)
-        est["accel"] = {**est.get("accel", {}), **accel}
-        robot = dataclasses.replace(robot, estimator=est)
-    return path, robot
+    return write_sim_log(tmp_path, traction.load_scenario("carpet"), 0, **accel)
 
 
 @pytest.mark.parametrize("accel", [{}, {"initial_velocity": "wheels", "aiding_time_constant": 1.5}])

@@ -11,7 +11,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from conftest import SIM_ROBOT_TOML, make_run
+from conftest import SIM_ROBOT_TOML, make_run, write_sim_log
 
 import traction
 from traction.analysis import analyze
@@ -38,17 +38,7 @@ def _sim(tmp_path, kind, **accel):
     """A 15 s simulated run (1501 steps: past the period prefix, a bag past the bag
     prefix) written as `traction sim --log csv|rosbag` writes it, with a spin-up."""
     sc = traction.load_scenario("carpet").with_overrides("[timing]\nduration = 15.0\n")
-    run = traction.simulate(sc, 0)
-    robot = writers.sim_robot_config(sc.resolved)
-    if kind == "csv":
-        path = writers.write_sim_log_csv(tmp_path / "log.csv", run, robot)
-    else:
-        path = writers.write_sim_log_bag(tmp_path / "bag", run, robot)
-    if accel:
-        est = dict(robot.estimator)
-        est["accel"] = {**est.get("accel", {}), **accel}
-        robot = dataclasses.replace(robot, estimator=est)
-    return path, robot
+    return write_sim_log(tmp_path, sc, 0, kind, **accel)
 
 
 def _same_analysis(a, b):
