@@ -829,6 +829,10 @@ impl Pipeline {
         );
         let (k, limit) = (self.cfg.motor.torque_per_volt, self.cfg.motor.voltage_limit);
         let (theta, omega_meas, mut fl) = self.position(input.position, dt);
+        // The output is written as its values come (not held to the end of the
+        // step, where they would have to be kept in registers or spilled).
+        // θ: the last valid one when the position is missing.
+        self.last.theta = self.encoder.theta;
 
         // 2. The voltage over the interval that ends now (zero-order hold).
         let u = match voltage_source {
@@ -865,6 +869,15 @@ impl Pipeline {
         );
         let slip = combine(&w, &a, wheel_radius);
         fl |= slip.flags;
+        let out = &mut self.last;
+        out.omega_measured = omega_meas;
+        out.omega = slip.omega;
+        out.ground_speed = slip.ground_speed;
+        out.alpha = slip.alpha;
+        out.alpha_dot = slip.alpha_dot;
+        out.disturbance = slip.disturbance;
+        out.velocity = a.velocity;
+        out.acceleration = a.accel;
         // 6. Detector: v̂ is unknown while the accelerometer calibrates.
         let det_in = if a.flags & flags::CALIBRATING != 0 {
             DetectorInput {
@@ -881,6 +894,8 @@ impl Pipeline {
         };
         let det = self.detector.update(det_in, dt);
         fl |= det.flags;
+        self.last.state = det.state;
+        self.last.state_changed = det.changed;
         // 7. Tracker torque τ.
         let tau = match &mut self.tracker {
             Tracker::SlidingMode(t) => {
@@ -939,28 +954,12 @@ impl Pipeline {
             fl |= flags::SATURATED;
         }
         self.last_voltage = voltage;
-        self.last = PipelineOutput {
-            theta: if theta.is_finite() {
-                theta
-            } else {
-                self.encoder.theta
-            },
-            omega_measured: omega_meas,
-            omega: slip.omega,
-            ground_speed: slip.ground_speed,
-            alpha: slip.alpha,
-            alpha_dot: slip.alpha_dot,
-            disturbance: slip.disturbance,
-            velocity: a.velocity,
-            acceleration: a.accel,
-            state: det.state,
-            state_changed: det.changed,
-            tracker_torque: tau,
-            traction_torque: tc.nu,
-            torque: tc.torque,
-            voltage,
-            flags: fl,
-        };
+        let out = &mut self.last;
+        out.tracker_torque = tau;
+        out.traction_torque = tc.nu;
+        out.torque = tc.torque;
+        out.voltage = voltage;
+        out.flags = fl;
         &self.last
     }
 }

@@ -452,8 +452,9 @@ impl SlidingModeTracker {
         // Feedback-linearising part of eq. 34: cancels the model damping and
         // imposes ė2 = −K0 e1 − K1 e2 + θ̈_r, which makes ṡ = 0 on the model.
         let tau_eq = p.damping * input.omega + p.inertia * (accel_ref - (p.k0 * e1 + p.k1 * e2));
+        let sliding = |e0: Real| p.k0 * e0 + p.k1 * e1 + e2; // eq. 35
         let law = |e0: Real| {
-            let s = p.k0 * e0 + p.k1 * e1 + e2; // eq. 35
+            let s = sliding(e0);
             (tau_eq - beta * tanh(3.0 * s / epsilon), s) // eq. 34
         };
 
@@ -465,14 +466,37 @@ impl SlidingModeTracker {
             e0 = 0.0;
             fl |= flags::STATE_RESET;
         }
-        let (mut tau, mut s) = law(e0);
         let limit = p.actuator.torque_limit();
+        // Saturated whatever the tanh: τ lies in [τ_eq − β, τ_eq + β] (|tanh| ≤ 1),
+        // so when that interval is beyond the limit the command is ±limit and
+        // τ_eq stands in for τ (same side, same clipping, same anti-windup
+        // decision); the tanh is not evaluated. This is the saturated case (a
+        // robot held by its tether, stuck, or far behind its reference). The
+        // margin covers the rounding of τ; NaN/inf fail the test.
+        let margin = 1e-9 * (fabs(tau_eq) + beta);
+        let saturated = fabs(tau_eq) - (beta + margin) > limit;
+        let (mut tau, mut s) = if saturated {
+            (tau_eq, sliding(e0))
+        } else {
+            law(e0)
+        };
         // Conditional-integration anti-windup: e0 lowers τ (∂τ/∂e0 ≤ 0), so
         // integrating e1 < 0 while clipped high (or e1 > 0 while clipped low)
         // would only store error the actuator cannot act on.
         if dt_good && ((tau > limit && e1 < 0.0) || (tau < -limit && e1 > 0.0)) {
             e0 = self.e0;
-            (tau, s) = law(e0);
+            let s_held = sliding(e0);
+            // τ at the held e0 differs from this τ by at most β·min(2, 3|Δs|/ε)
+            // (tanh is 1-Lipschitz, bounded by 1): when that cannot bring τ back
+            // within the limit, the command is the same ±limit either way and
+            // the tanh is not evaluated again.
+            let lipschitz = 3.0 * fabs(s_held - s) / epsilon;
+            let change = beta * if lipschitz < 2.0 { lipschitz } else { 2.0 };
+            if saturated || fabs(tau) - (change + margin) > limit {
+                s = s_held;
+            } else {
+                (tau, s) = law(e0);
+            }
         }
         if tau.is_nan() {
             tau = 0.0;
