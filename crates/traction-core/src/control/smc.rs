@@ -920,6 +920,69 @@ mod tests {
             }
         }
 
+        /// The shortcuts that skip the tanh when the command is saturated anyway
+        /// give the command of the law evaluated in full: a direct reference of
+        /// eq. 31–36 with the conditional-integration anti-windup, which always
+        /// evaluates the tanh (libm's), over states that are saturated, inside
+        /// the limit and in between, with and without the discrete layer.
+        #[test]
+        fn saturation_shortcuts_match_the_full_law(
+            e0 in -0.2f64..0.2, e1 in -0.5f64..0.5, e2 in -20.0f64..20.0,
+            omega_ref in -10.0f64..10.0, accel_ref in -200.0f64..200.0,
+            dt in prop_oneof![Just(0.01f64), 1e-4f64..0.02],
+            discrete_layer in any::<bool>(), limit in 0.2f64..12.0,
+            aim in prop_oneof![Just(None), (-1.6f64..1.6).prop_map(Some)],
+        ) {
+            let p = Params {
+                discrete_layer,
+                actuator: Actuator { torque_per_volt: 0.15, voltage_limit: limit as Real },
+                ..Params::default()
+            };
+            let cfg = Config::new(p).unwrap();
+            let mut smc = SlidingModeTracker::new(cfg);
+            smc.e0 = e0 as Real;
+            let (e1, e2, omega_ref, accel_ref, dt) =
+                (e1 as Real, e2 as Real, omega_ref as Real, accel_ref as Real, dt as Real);
+            let omega = omega_ref + e2;
+            // Aimed: θ̈_r puts τ_eq at `aim` × the torque limit (near the limit
+            // is where the anti-windup's re-evaluation may or may not come back).
+            let accel_ref = match aim {
+                Some(a) => (a as Real * p.actuator.torque_limit() - p.damping * omega) / p.inertia
+                    + p.k0 * e1 + p.k1 * (omega - omega_ref),
+                None => accel_ref,
+            };
+            let out = smc.step(Input { theta: e1, omega, theta_ref: 0.0, omega_ref, accel_ref }, dt);
+            let e2 = omega - omega_ref; // as the tracker forms it (eq. 31)
+
+            // The reference, written out from the equations.
+            let rho = cfg.d_inertia * (fabs(p.k0 * e1 + p.k1 * e2) + fabs(accel_ref))
+                + cfg.d_damping * (fabs(e2) + fabs(omega_ref)) + p.disturbance_bound;
+            let beta = p.beta_factor * rho;
+            let eps = if discrete_layer {
+                p.epsilon.max(3.0 * beta * dt / p.inertia_min)
+            } else {
+                p.epsilon
+            };
+            let law = |e0: Real| {
+                let s = p.k0 * e0 + p.k1 * e1 + e2;
+                let tau_eq = p.damping * omega + p.inertia * (accel_ref - (p.k0 * e1 + p.k1 * e2));
+                (tau_eq - beta * libm::tanh((3.0 * s / eps) as f64) as Real, s)
+            };
+            let lim = p.actuator.torque_limit();
+            let mut e0_new = e0 as Real + e1 * dt;
+            let (mut tau, mut s) = law(e0_new);
+            if (tau > lim && e1 < 0.0) || (tau < -lim && e1 > 0.0) {
+                e0_new = e0 as Real;
+                (tau, s) = law(e0_new);
+            }
+            let want = tau.clamp(-lim, lim);
+            let tol = if cfg!(feature = "f32") { 1e-4 } else { 1e-12 } * lim;
+            prop_assert!(fabs(out.torque - want) <= tol, "τ {} vs {want} (unclipped {tau})", out.torque);
+            prop_assert_eq!(out.flags & flags::SATURATED != 0, fabs(tau) > lim);
+            prop_assert_eq!(out.e0, e0_new);
+            prop_assert_eq!(out.s, s);
+        }
+
         /// Eq. 36 as read here: for every plant in the box and any matched load up
         /// to d_max, s·ṡ < 0 outside the sliding layer (unsaturated command).
         /// J·ṡ is affine in (J, B, d), so the 8 corners of the box are the worst
