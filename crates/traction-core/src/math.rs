@@ -113,32 +113,40 @@ const EXP2_64THS: [u64; 64] = [
 pub fn exp(x: Real) -> Real {
     #[cfg(not(feature = "f32"))]
     {
-        // 64/ln2, and ln2/64 as hi + lo (libm's ln2hi, ln2lo divided by 64: exact).
-        const INV_LN2_64: f64 = 92.332_482_616_893_66;
-        let ln2hi_64: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / 64.0;
-        let ln2lo_64: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / 64.0;
-        // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
-        const SHIFT: f64 = 6_755_399_441_055_744.0;
-        let hx = ((x.to_bits() >> 32) as u32) & 0x7fff_ffff;
-        if hx >= 0x4085_e000 {
-            return libm::exp(x); // |x| ≥ 700, ±inf, NaN
+        // One comparison (NaN fails it too).
+        if fabs(x) < 700.0 {
+            exp_reduced(x)
+        } else {
+            libm::exp(x) // |x| ≥ 700, ±inf, NaN
         }
-        let kd = x * INV_LN2_64 + SHIFT;
-        let ki = kd.to_bits(); // low bits: 2⁵¹ + k (two's complement of k mod 2¹²…)
-        let kd = kd - SHIFT; // k as a float
-        let r = (x - kd * ln2hi_64) - kd * ln2lo_64;
-        // 2^(k mod 64 / 64) from the table; ⌊k/64⌋ added to its exponent field
-        // (wrapping: the bits above the exponent fall off).
-        let t = EXP2_64THS[(ki & 63) as usize];
-        let scale = f64::from_bits(t.wrapping_add((ki >> 6) << 52));
-        let r2 = r * r;
-        let p = r + r2 * (0.5 + r * (1.0 / 6.0)) + (r2 * r2) * (1.0 / 24.0 + r * (1.0 / 120.0));
-        scale + scale * p
     }
     #[cfg(feature = "f32")]
     {
         libm::expf(x)
     }
+}
+
+/// [`exp`] for |x| < 700 (not checked): the table and polynomial alone.
+#[cfg(not(feature = "f32"))]
+#[inline(always)]
+fn exp_reduced(x: f64) -> f64 {
+    // 64/ln2, and ln2/64 as hi + lo (libm's ln2hi, ln2lo divided by 64: exact).
+    const INV_LN2_64: f64 = 92.332_482_616_893_66;
+    let ln2hi_64: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / 64.0;
+    let ln2lo_64: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / 64.0;
+    // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let kd = x * INV_LN2_64 + SHIFT;
+    let ki = kd.to_bits(); // low bits: 2⁵¹ + k (two's complement of k mod 2¹²…)
+    let kd = kd - SHIFT; // k as a float
+    let r = (x - kd * ln2hi_64) - kd * ln2lo_64;
+    // 2^(k mod 64 / 64) from the table; ⌊k/64⌋ added to its exponent field
+    // (wrapping: the bits above the exponent fall off).
+    let t = EXP2_64THS[(ki & 63) as usize];
+    let scale = f64::from_bits(t.wrapping_add((ki >> 6) << 52));
+    let r2 = r * r;
+    let p = r + r2 * (0.5 + r * (1.0 / 6.0)) + (r2 * r2) * (1.0 / 24.0 + r * (1.0 / 120.0));
+    scale + scale * p
 }
 
 /// Hyperbolic tangent, from one `exp` (f64), or `libm::tanhf` (f32).
@@ -164,7 +172,7 @@ pub fn tanh(x: Real) -> Real {
                     + x2 * (-1.0 / 3.0
                         + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0)))));
         } else if a < 22.0 {
-            1.0 - 2.0 / (exp(2.0 * a) + 1.0)
+            1.0 - 2.0 / (exp_reduced(2.0 * a) + 1.0) // 2a < 44: in range
         } else if a >= 22.0 {
             1.0
         } else {
@@ -210,6 +218,13 @@ pub fn clamp_sym(x: Real, limit: Real) -> Real {
 #[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
 pub fn all_finite3([a, b, c]: [Real; 3]) -> bool {
     (a - a) + (b - b) + (c - c) == 0.0
+}
+
+/// Both finite, with one comparison (as [`all_finite3`]).
+#[inline(always)]
+#[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
+pub fn all_finite2(a: Real, b: Real) -> bool {
+    (a - a) + (b - b) == 0.0
 }
 
 /// `x` if finite, else `fallback`.

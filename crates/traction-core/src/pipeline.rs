@@ -822,12 +822,8 @@ impl Pipeline {
             self.last.flags = flags::BAD_DT;
             return &self.last;
         }
-        let (voltage_source, accel_limit, wheel_radius) = (
-            self.cfg.voltage_source,
-            self.cfg.accel_limit,
-            self.cfg.wheel_radius,
-        );
-        let (k, limit) = (self.cfg.motor.torque_per_volt, self.cfg.motor.voltage_limit);
+        // Config values are read where they are used (held from here they were
+        // spilled to the stack and read back).
         let (theta, omega_meas, mut fl) = self.position(input.position, dt);
         // The output is written as its values come (not held to the end of the
         // step, where they would have to be kept in registers or spilled).
@@ -835,7 +831,7 @@ impl Pipeline {
         self.last.theta = self.encoder.theta;
 
         // 2. The voltage over the interval that ends now (zero-order hold).
-        let u = match voltage_source {
+        let u = match self.cfg.voltage_source {
             VoltageSource::OwnCommand => self.last_voltage,
             VoltageSource::Measured => {
                 if input.applied_voltage.is_finite() {
@@ -854,7 +850,7 @@ impl Pipeline {
             },
             dt,
         );
-        let forward = if fabs(input.accel) <= accel_limit {
+        let forward = if fabs(input.accel) <= self.cfg.accel_limit {
             input.accel
         } else {
             Real::NAN // NaN, ±inf or implausible: missing (MISSING_ACCEL from the block)
@@ -867,7 +863,7 @@ impl Pipeline {
             Real::NAN,
             dt,
         );
-        let slip = combine(&w, &a, wheel_radius);
+        let slip = combine(&w, &a, self.cfg.wheel_radius);
         fl |= slip.flags;
         let out = &mut self.last;
         out.omega_measured = omega_meas;
@@ -935,7 +931,7 @@ impl Pipeline {
                     dt,
                 );
                 fl |= o.flags;
-                o.voltage * k
+                o.voltage * self.cfg.motor.torque_per_volt
             }
         };
         // 8. Traction correction φ = τ + ν (eq. 42), clipped.
@@ -949,7 +945,7 @@ impl Pipeline {
         );
         fl |= tc.flags;
         // 9. Final guard (the blocks already clip; this is the contract).
-        let voltage = clamp_sym(tc.voltage, limit);
+        let voltage = clamp_sym(tc.voltage, self.cfg.motor.voltage_limit);
         if voltage != tc.voltage {
             fl |= flags::SATURATED;
         }

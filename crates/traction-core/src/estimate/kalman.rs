@@ -28,7 +28,7 @@ use super::dare::{dare_2x2, dare_scalar, gain_2x2, Mat2};
 use super::WheelModel;
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, MISSING_INPUT, MISSING_MEASUREMENT, STATE_RESET};
-use crate::math::{fabs, lowpass_coeff, DtMemo};
+use crate::math::{all_finite2, fabs, lowpass_coeff, DtMemo};
 use crate::Real;
 
 /// Measurement noise of a wheel-speed measurement that is a finite difference of
@@ -185,9 +185,10 @@ impl<G: Copy> Gains<G> {
     /// The gain for interval `dt`, computed by `f` on a miss (`None` keeps no entry).
     #[inline]
     fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> Option<G>) -> Option<G> {
-        // Fast path: a fixed-rate sensor repeats the interval exactly.
+        // Fast path: a fixed-rate sensor repeats the interval exactly (an empty
+        // slot's dt = 0 never equals a valid interval, which is > 0).
         let last = &self.slots[self.hit];
-        if last.dt == dt && dt > 0.0 {
+        if last.dt == dt {
             return Some(last.gain);
         }
         for (i, s) in self.slots.iter().enumerate() {
@@ -544,7 +545,7 @@ impl AugmentedKalman {
         } else {
             prior
         };
-        if !(self.x[0].is_finite() && self.x[1].is_finite()) {
+        if !all_finite2(self.x[0], self.x[1]) {
             self.x = [if have_y { y } else { 0.0 }, 0.0];
             flags |= STATE_RESET;
         }
