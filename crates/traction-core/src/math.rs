@@ -212,19 +212,12 @@ pub fn clamp_sym(x: Real, limit: Real) -> Real {
     }
 }
 
-/// All three finite, with one comparison: x − x is +0 for a finite x and NaN for
-/// ±inf or NaN, and a sum of zeros is zero.
+/// All finite, with one comparison: x − x is +0 for a finite x and NaN for ±inf
+/// or NaN, and a sum of zeros is zero.
 #[inline(always)]
 #[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
-pub fn all_finite3([a, b, c]: [Real; 3]) -> bool {
-    (a - a) + (b - b) + (c - c) == 0.0
-}
-
-/// Both finite, with one comparison (as [`all_finite3`]).
-#[inline(always)]
-#[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
-pub fn all_finite2(a: Real, b: Real) -> bool {
-    (a - a) + (b - b) == 0.0
+pub fn all_finite<const N: usize>(xs: [Real; N]) -> bool {
+    xs.iter().fold(0.0, |acc, &x| acc + (x - x)) == 0.0
 }
 
 /// `x` if finite, else `fallback`.
@@ -393,7 +386,7 @@ mod tests {
     }
 
     #[test]
-    fn all_finite3_is_three_is_finite() {
+    fn all_finite_is_each_is_finite() {
         let vals = [
             0.0,
             -0.0,
@@ -410,7 +403,9 @@ mod tests {
             for b in vals {
                 for c in vals {
                     let want = a.is_finite() && b.is_finite() && c.is_finite();
-                    assert_eq!(all_finite3([a, b, c]), want, "{a} {b} {c}");
+                    assert_eq!(all_finite([a, b, c]), want, "{a} {b} {c}");
+                    assert_eq!(all_finite([c, 1.0, a, b, 0.0]), want, "{a} {b} {c}");
+                    assert_eq!(all_finite([a, b]), a.is_finite() && b.is_finite());
                 }
             }
         }

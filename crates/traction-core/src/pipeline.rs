@@ -788,18 +788,19 @@ impl Pipeline {
                 }
                 u.last = LastPosition::Angle(a);
                 u.since = 0.0;
+                if !u.theta.is_finite() {
+                    // Only reachable with absurd angle inputs: restart from the
+                    // sample. (Counts give counts·q, always finite.)
+                    u.theta = 0.0;
+                    u.counts = 0;
+                    flags |= flags::STATE_RESET;
+                }
             }
             _ => {
                 // Missing: the trackers hold their command, the filter predicts.
                 flags |= flags::MISSING_MEASUREMENT;
                 return (Real::NAN, Real::NAN, flags);
             }
-        }
-        if !u.theta.is_finite() {
-            // Only reachable with absurd angle inputs: restart from the sample.
-            u.theta = 0.0;
-            u.counts = 0;
-            flags |= flags::STATE_RESET;
         }
         (u.theta, omega, flags)
     }
@@ -934,13 +935,21 @@ impl Pipeline {
                 o.voltage * self.cfg.motor.torque_per_volt
             }
         };
-        // 8. Traction correction φ = τ + ν (eq. 42), clipped.
+        // 8. Traction correction φ = τ + ν (eq. 42), clipped. τ is finite and
+        // within ±K·u_max: both trackers command through the motor's actuator
+        // (the output-feedback one in volts within ±u_max, times K). Checked in
+        // the test builds (the property tests drive both trackers).
+        debug_assert!(
+            fabs(tau) <= self.cfg.motor.torque_per_volt * self.cfg.motor.voltage_limit,
+            "τ = {tau}"
+        );
         let tc = self.traction.update(
             traction::Input {
                 alpha: slip.alpha,
                 tau,
             },
             dt,
+            true,
             true,
         );
         fl |= tc.flags;

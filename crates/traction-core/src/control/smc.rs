@@ -43,7 +43,7 @@
 //! the thesis's ε = 0.1).
 use crate::error::{check_positive, check_range, ConfigError};
 use crate::flags;
-use crate::math::{all_finite3, clamp_sym, fabs, tanh};
+use crate::math::{all_finite, clamp_sym, fabs, tanh};
 use crate::Real;
 
 /// The voltage-driven motor seen as a torque source: `τ = K·u` with `|u| ≤ u_max`.
@@ -418,24 +418,26 @@ impl SlidingModeTracker {
 
         let new = [input.theta_ref, input.omega_ref, input.accel_ref];
         let mut r = new;
-        if !all_finite3(new) {
-            r = self.reference;
-            for (held, new) in r.iter_mut().zip(new) {
-                if new.is_finite() {
-                    *held = new;
-                } else {
-                    fl |= flags::MISSING_REFERENCE;
+        // The common case, everything finite, is one test.
+        if !all_finite([input.theta, input.omega, new[0], new[1], new[2]]) {
+            if !all_finite(new) {
+                r = self.reference;
+                for (held, new) in r.iter_mut().zip(new) {
+                    if new.is_finite() {
+                        *held = new;
+                    } else {
+                        fl |= flags::MISSING_REFERENCE;
+                    }
                 }
+            }
+            if !(input.theta.is_finite() && input.omega.is_finite()) {
+                if dt_good {
+                    self.reference = r;
+                }
+                return Err(fl | flags::MISSING_MEASUREMENT);
             }
         }
         let [theta_ref, omega_ref, accel_ref] = r;
-
-        if !(input.theta.is_finite() && input.omega.is_finite()) {
-            if dt_good {
-                self.reference = r;
-            }
-            return Err(fl | flags::MISSING_MEASUREMENT);
-        }
 
         let p = &self.cfg.p;
         let e1 = input.theta - theta_ref; // eq. 31

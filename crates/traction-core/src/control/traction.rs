@@ -503,26 +503,39 @@ impl TractionController {
     ///   within the limits.
     #[inline]
     pub fn step(&mut self, input: Input, dt: Real) -> Output {
-        self.update(input, dt, flags::dt_ok(dt))
+        self.update(input, dt, flags::dt_ok(dt), false)
     }
 
     /// [`Self::step`] with `dt_good = dt_ok(dt)` given by the caller (the
     /// pipeline checks `dt` once).
     #[inline(always)]
-    pub(crate) fn update(&mut self, input: Input, dt: Real, dt_good: bool) -> Output {
+    /// `tau_in_range`: the caller guarantees a finite τ within this actuator's
+    /// limit (the pipeline's trackers command through the same actuator), so it
+    /// is neither checked nor clipped.
+    pub(crate) fn update(
+        &mut self,
+        input: Input,
+        dt: Real,
+        dt_good: bool,
+        tau_in_range: bool,
+    ) -> Output {
         let p = &self.cfg.p;
         let mut fl = 0;
         if !dt_good {
             fl |= flags::BAD_DT;
         }
-        if !input.tau.is_finite() {
+        if !tau_in_range && !input.tau.is_finite() {
             return Output {
                 flags: fl | flags::MISSING_INPUT,
                 ..Output::default()
             };
         }
         // η is relative to what the actuator can actually deliver.
-        let tau = clamp_sym(input.tau, p.actuator.torque_limit());
+        let tau = if tau_in_range {
+            input.tau
+        } else {
+            clamp_sym(input.tau, p.actuator.torque_limit())
+        };
         let eta_abs = p.eta * fabs(tau);
         if !p.enabled {
             // Table 2, experiment 7: the tracker alone.

@@ -28,7 +28,7 @@ use super::dare::{dare_2x2, dare_scalar, gain_2x2, Mat2};
 use super::WheelModel;
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, MISSING_INPUT, MISSING_MEASUREMENT, STATE_RESET};
-use crate::math::{all_finite2, fabs, lowpass_coeff, DtMemo};
+use crate::math::{all_finite, fabs, lowpass_coeff, DtMemo};
 use crate::Real;
 
 /// Measurement noise of a wheel-speed measurement that is a finite difference of
@@ -545,7 +545,7 @@ impl AugmentedKalman {
         } else {
             prior
         };
-        if !all_finite2(self.x[0], self.x[1]) {
+        if !all_finite(self.x) {
             self.x = [if have_y { y } else { 0.0 }, 0.0];
             flags |= STATE_RESET;
         }
