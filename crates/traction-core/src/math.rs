@@ -274,7 +274,9 @@ impl<T: Copy> DtMemo<T> {
     /// `f(dt)`, computed only when `dt` differs from the last call's.
     #[inline(always)]
     pub(crate) fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> T) -> T {
-        if dt != self.dt {
+        // Bit equality (one integer comparison; the same as `==` for the valid,
+        // positive dt, and `dt` is moved to an integer register once per step).
+        if dt.to_bits() != self.dt.to_bits() {
             self.value = f(dt);
             self.dt = dt;
         }

@@ -641,6 +641,8 @@ struct Unwrapper {
     since: Real,
     /// [`PipelineConfig::rad_per_count`], computed once.
     q: Real,
+    /// 64 − `encoder.counter_bits` (validated 2…64), for [`sign_extend`].
+    shift: u32,
 }
 
 /// The per-wheel pipeline.
@@ -657,15 +659,11 @@ pub struct Pipeline {
     last: PipelineOutput,
 }
 
-/// `x` sign-extended from its low `bits` bits.
+/// `x` sign-extended from its low `64 − shift` bits (`shift` = 64 − counter_bits,
+/// in 0…62: no branch; 0 is the identity).
 #[inline]
-fn sign_extend(x: i64, bits: u32) -> i64 {
-    if bits >= 64 {
-        x
-    } else {
-        let s = 64 - bits;
-        x.wrapping_shl(s).wrapping_shr(s)
-    }
+fn sign_extend(x: i64, shift: u32) -> i64 {
+    x.wrapping_shl(shift).wrapping_shr(shift)
 }
 
 #[inline]
@@ -707,6 +705,7 @@ impl Pipeline {
                 theta: 0.0,
                 since: 0.0,
                 q: cfg.rad_per_count(),
+                shift: 64 - cfg.encoder.counter_bits,
             },
             last_voltage: 0.0,
             last: PipelineOutput::default(),
@@ -745,7 +744,7 @@ impl Pipeline {
         let mut omega = Real::NAN;
         match (p, u.last) {
             (Position::Counts(c), LastPosition::Counts(prev)) => {
-                let d = sign_extend(c.wrapping_sub(prev), e.counter_bits);
+                let d = sign_extend(c.wrapping_sub(prev), u.shift);
                 let dtheta = d as Real * q;
                 if fabs(dtheta) > limit {
                     flags |= flags::ENCODER_JUMP;
@@ -759,7 +758,7 @@ impl Pipeline {
             }
             (Position::Counts(c), last) => {
                 if last == LastPosition::None {
-                    u.counts = sign_extend(c, e.counter_bits);
+                    u.counts = sign_extend(c, u.shift);
                     u.theta = u.counts as Real * q;
                 } else {
                     // Angle → counts: keep θ continuous, counts continue from it.

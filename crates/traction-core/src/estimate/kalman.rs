@@ -186,9 +186,10 @@ impl<G: Copy> Gains<G> {
     #[inline]
     fn get(&mut self, dt: Real, f: impl FnOnce(Real) -> Option<G>) -> Option<G> {
         // Fast path: a fixed-rate sensor repeats the interval exactly (an empty
-        // slot's dt = 0 never equals a valid interval, which is > 0).
+        // slot's dt = 0 never equals a valid interval, which is > 0; compared as
+        // bits, one integer comparison, as `DtMemo`).
         let last = &self.slots[self.hit];
-        if last.dt == dt {
+        if last.dt.to_bits() == dt.to_bits() {
             return Some(last.gain);
         }
         for (i, s) in self.slots.iter().enumerate() {
