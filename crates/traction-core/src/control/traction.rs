@@ -408,10 +408,11 @@ impl Smoother {
         dt: Real,
         actuator: &Actuator,
     ) -> Smoothed {
-        self.apply_checked(tau, nu, slip_valid, dt, flags::dt_ok(dt), actuator)
+        self.apply_checked(tau, nu, slip_valid, dt, flags::dt_ok(dt), false, actuator)
     }
 
-    /// [`Self::apply`] with `dt_good = dt_ok(dt)` given by the caller.
+    /// [`Self::apply`] with `dt_good = dt_ok(dt)` given by the caller;
+    /// `nu_finite`: the caller guarantees a finite `nu` (not tested again).
     #[inline(always)]
     pub(crate) fn apply_checked(
         &mut self,
@@ -420,10 +421,11 @@ impl Smoother {
         slip_valid: bool,
         dt: Real,
         dt_good: bool,
+        nu_finite: bool,
         actuator: &Actuator,
     ) -> Smoothed {
         let nu_f = if self.time_constant > 0.0 {
-            if dt_good && nu.is_finite() {
+            if dt_good && (nu_finite || nu.is_finite()) {
                 let tc = self.time_constant;
                 let c = self.coeff.get(dt, |t| exp(-t / tc));
                 self.nu = c * self.nu + (1.0 - c) * nu;
@@ -559,15 +561,18 @@ impl TractionController {
             let g = traction_mapping(p.decay_rate, input.alpha); // eq. 40
             let w = input.alpha * (1.0 - g) / p.slip_inertia; // eq. 47
             let nu = -eta_abs * tanh(3.0 * w / p.epsilon); // eq. 49
-            (nu, clamp_sym(w, Real::MAX), true)
+            (nu, w, true)
         } else {
             fl |= flags::MISSING_SLIP;
             (self.held_nu, self.held_w, false)
         };
+        debug_assert!(nu.is_finite(), "ν = {nu}");
         // φ = τ + ν_f (eq. 42), clipped; the missing-slip hold on |φ|.
         let out = self
             .smoother
-            .apply_checked(tau, nu, valid, dt, dt_good, &p.actuator);
+            // ν is finite: −η|τ|·tanh(·) with τ finite and |tanh| ≤ 1 (w = ±inf
+            // gives ±1), or the held one.
+            .apply_checked(tau, nu, valid, dt, dt_good, true, &p.actuator);
         if out.saturated {
             fl |= flags::SATURATED;
         }
@@ -580,7 +585,8 @@ impl TractionController {
             nu_static: nu,
             torque: out.torque,
             voltage: out.voltage,
-            w,
+            // Clipped here, not in the state: only this diagnostic reads it.
+            w: clamp_sym(w, Real::MAX),
             eta_abs,
             flags: fl,
         }
