@@ -414,6 +414,7 @@ impl Smoother {
     /// [`Self::apply`] with `dt_good = dt_ok(dt)` given by the caller;
     /// `nu_finite`: the caller guarantees a finite `nu` (not tested again).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // crate-private, inlined: the checks the caller did
     pub(crate) fn apply_checked(
         &mut self,
         tau: Real,
