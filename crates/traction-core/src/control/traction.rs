@@ -98,7 +98,7 @@
 use crate::control::smc::{check_actuator, Actuator};
 use crate::error::{check_positive, check_range, ConfigError};
 use crate::flags;
-use crate::math::{clamp_sym, exp, fabs, sqrt, tanh, DtMemo};
+use crate::math::{clamp_sym, exp, exp_nonpositive, fabs, sqrt, tanh, DtMemo};
 use crate::Real;
 
 /// Parameters of the traction controller (plain data; validate with [`Config::new`]).
@@ -559,7 +559,8 @@ impl TractionController {
         let (nu, w, valid) = if input.alpha.is_finite() {
             // Eq. 47 is evaluated as α(1 − g)/Ĵ_s: α/Ĵ_s first overflows to ±inf for
             // a tiny Ĵ_s, and inf·(1 − g) is NaN when g rounds to 1 (found by fuzzing).
-            let g = traction_mapping(p.decay_rate, input.alpha); // eq. 40
+            // g(α) of eq. 40 (`traction_mapping`); only 1 − g is used.
+            let g = exp_nonpositive(-p.decay_rate * fabs(input.alpha));
             let w = input.alpha * (1.0 - g) / p.slip_inertia; // eq. 47
             let nu = -eta_abs * tanh(3.0 * w / p.epsilon); // eq. 49
             (nu, w, true)
