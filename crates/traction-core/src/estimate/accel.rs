@@ -250,9 +250,16 @@ impl AccelConditioner {
             let wc = self.cfg.cutoff;
             let c = self.coeff.get(dt, |t| lowpass_coeff(wc, t));
             let prev = self.filtered;
-            self.filtered += c * (a - self.filtered);
+            let filtered = prev + c * (a - prev);
             // Trapezoidal integration of the filtered acceleration.
-            self.velocity += 0.5 * dt * (prev + self.filtered);
+            let velocity = self.velocity + 0.5 * dt * (prev + filtered);
+            // Tested here, where the new values are in registers.
+            (self.filtered, self.velocity) = if filtered.is_finite() && velocity.is_finite() {
+                (filtered, velocity)
+            } else {
+                flags |= crate::flags::STATE_RESET;
+                (0.0, 0.0)
+            };
         }
         if was_calibrated && self.vel.aided() && v_ref.is_finite() {
             // Complementary filter (module docs): v̂ ← v̂ + k (v_ref − v̂), k = dt/τ,
@@ -260,12 +267,14 @@ impl AccelConditioner {
             // overshooting (dt/τ > 2 would make the recursion unstable).
             let k = dt / self.vel.aiding_time_constant;
             let k = if k < 1.0 { k } else { 1.0 };
-            self.velocity += k * (v_ref - self.velocity);
-        }
-        if !(self.velocity.is_finite() && self.filtered.is_finite()) {
-            self.velocity = 0.0;
-            self.filtered = 0.0;
-            flags |= crate::flags::STATE_RESET;
+            let velocity = self.velocity + k * (v_ref - self.velocity);
+            if velocity.is_finite() {
+                self.velocity = velocity;
+            } else {
+                self.velocity = 0.0;
+                self.filtered = 0.0;
+                flags |= crate::flags::STATE_RESET;
+            }
         }
         AccelOutput {
             accel: self.filtered,
