@@ -519,7 +519,7 @@ impl PipelineConfig {
         );
         Ok(Blocks {
             filter,
-            accel: AccelConditioner::new(accel),
+            accel: AccelConditioner::new(accel).with_limit(self.accel_limit),
             detector: TractionDetector::new(detector),
             tracker,
             traction,
@@ -850,14 +850,11 @@ impl Pipeline {
             },
             dt,
         );
-        let forward = if fabs(input.accel) <= self.cfg.accel_limit {
-            input.accel
-        } else {
-            Real::NAN // NaN, ±inf or implausible: missing (MISSING_ACCEL from the block)
-        };
+        // NaN, ±inf or beyond `accel_limit`: missing (MISSING_ACCEL, tested by
+        // the block, which holds the limit).
         let a = self.accel.update(
             AccelSample {
-                forward,
+                forward: input.accel,
                 pitch: input.pitch,
             },
             Real::NAN,
@@ -1331,6 +1328,35 @@ mod tests {
             out.flags & (MISSING_MEASUREMENT | MISSING_ACCEL | MISSING_INPUT | MISSING_REFERENCE),
             0
         );
+    }
+
+    #[test]
+    fn accel_beyond_the_limit_or_not_finite_is_missing() {
+        let mut c = PipelineConfig::default();
+        c.accel.bias_window = 0.0;
+        let lim = c.accel_limit;
+        for (a, missing) in [
+            (0.0, false),
+            (0.99 * lim, false),
+            (-lim, false),
+            (1.01 * lim, true),
+            (-2.0 * lim, true),
+            (Real::MAX, true),
+            (Real::INFINITY, true),
+            (Real::NEG_INFINITY, true),
+            (Real::NAN, true),
+        ] {
+            let mut p = Pipeline::new(c).unwrap();
+            p.step(input(Position::Counts(0), 0.0, 0.0, 0.0), 0.01);
+            let out = *p.step(input(Position::Counts(1), a, 0.0, 0.0), 0.01);
+            assert_eq!(out.flags & MISSING_ACCEL != 0, missing, "a = {a}");
+            // A missing sample leaves v̇̂ where it was (0 here).
+            if missing {
+                assert_eq!(out.acceleration, 0.0, "a = {a}");
+            } else {
+                assert!(out.acceleration.is_finite());
+            }
+        }
     }
 
     #[test]

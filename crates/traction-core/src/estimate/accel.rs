@@ -37,7 +37,7 @@
 //! caller says "no reference now", e.g. while the wheel may be slipping).
 use crate::error::{check_range, ConfigError};
 use crate::flags::{dt_ok, BAD_DT, CALIBRATING, MISSING_ACCEL};
-use crate::math::{lowpass_coeff, sin, DtMemo};
+use crate::math::{fabs, lowpass_coeff, sin, DtMemo};
 use crate::{Real, STANDARD_GRAVITY};
 
 /// Configuration of [`AccelConditioner`].
@@ -161,9 +161,19 @@ pub struct AccelConditioner {
     /// The low-pass coefficient, by step size.
     coeff: DtMemo<Real>,
     last: AccelOutput,
+    /// Largest plausible |sample| [m/s²]; beyond it the sample is missing
+    /// (`Real::MAX`: only ±inf and NaN are).
+    limit: Real,
 }
 
 impl AccelConditioner {
+    /// Samples with |a| > `limit` [m/s²] count as missing (the pipeline's
+    /// `accel_limit`); one comparison tests plausibility and finiteness.
+    pub(crate) fn with_limit(mut self, limit: Real) -> Self {
+        self.limit = limit;
+        self
+    }
+
     /// A conditioner at the start of its calibration window, v̂ = 0, not aided.
     pub fn new(cfg: AccelConfig) -> Self {
         Self::with_velocity(cfg, VelocityConfig::default())
@@ -183,6 +193,7 @@ impl AccelConditioner {
             filtered: 0.0,
             velocity: vel.initial_velocity,
             coeff: DtMemo::new(0.0),
+            limit: Real::MAX,
             last: AccelOutput {
                 bias: cfg.initial_bias,
                 velocity: vel.initial_velocity,
@@ -229,7 +240,9 @@ impl AccelConditioner {
         } else {
             0.0
         };
-        if !s.forward.is_finite() {
+        // fabs(NaN) <= limit is false, and fabs(±inf) <= limit ≤ MAX too.
+        let usable = fabs(s.forward) <= self.limit;
+        if !usable {
             flags |= MISSING_ACCEL;
             if !self.calibrated {
                 flags |= CALIBRATING;
