@@ -842,13 +842,14 @@ impl Pipeline {
                 }
             }
         };
-        // 3–5. Estimation.
+        // 3–5. Estimation (u is finite: the last command, or a measured finite one).
         let w = self.filter.update(
             SpeedMeasurement {
                 omega: omega_meas,
                 input: u,
             },
             dt,
+            true,
         );
         // NaN, ±inf or beyond `accel_limit`: missing (MISSING_ACCEL, tested by
         // the block, which holds the limit).

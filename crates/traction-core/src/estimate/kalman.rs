@@ -279,16 +279,22 @@ impl ModifiedKalman {
             out.flags = BAD_DT;
             return out;
         }
-        self.last = self.update(m, dt);
+        self.last = self.update(m, dt, false);
         self.last
     }
 
     /// [`Self::step`] for a `dt` the caller has checked (finite, > 0), without
-    /// the held copy of the output that a bad `dt` repeats.
+    /// the held copy of the output that a bad `dt` repeats. `input_finite`: the
+    /// caller guarantees a finite `m.input` (not tested again).
     #[inline(always)]
-    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+    pub(crate) fn update(
+        &mut self,
+        m: SpeedMeasurement,
+        dt: Real,
+        input_finite: bool,
+    ) -> SpeedEstimate {
         let mut flags = 0;
-        let u = if m.input.is_finite() {
+        let u = if input_finite || m.input.is_finite() {
             self.last_input = m.input;
             m.input
         } else {
@@ -494,16 +500,22 @@ impl AugmentedKalman {
             out.flags = BAD_DT;
             return out;
         }
-        self.last = self.update(m, dt);
+        self.last = self.update(m, dt, false);
         self.last
     }
 
     /// [`Self::step`] for a `dt` the caller has checked (finite, > 0), without
-    /// the held copy of the output that a bad `dt` repeats.
+    /// the held copy of the output that a bad `dt` repeats. `input_finite`: the
+    /// caller guarantees a finite `m.input` (not tested again).
     #[inline(always)]
-    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+    pub(crate) fn update(
+        &mut self,
+        m: SpeedMeasurement,
+        dt: Real,
+        input_finite: bool,
+    ) -> SpeedEstimate {
         let mut flags = 0;
-        let u = if m.input.is_finite() {
+        let u = if input_finite || m.input.is_finite() {
             self.last_input = m.input;
             m.input
         } else {
@@ -581,10 +593,15 @@ impl SpeedFilter {
 
     /// [`Self::step`] for a checked `dt` (see `AugmentedKalman::update`).
     #[inline(always)]
-    pub(crate) fn update(&mut self, m: SpeedMeasurement, dt: Real) -> SpeedEstimate {
+    pub(crate) fn update(
+        &mut self,
+        m: SpeedMeasurement,
+        dt: Real,
+        input_finite: bool,
+    ) -> SpeedEstimate {
         match self {
-            SpeedFilter::Modified(f) => f.update(m, dt),
-            SpeedFilter::Augmented(f) => f.update(m, dt),
+            SpeedFilter::Modified(f) => f.update(m, dt, input_finite),
+            SpeedFilter::Augmented(f) => f.update(m, dt, input_finite),
         }
     }
 }
