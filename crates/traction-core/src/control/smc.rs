@@ -474,9 +474,9 @@ impl SlidingModeTracker {
         // τ_eq stands in for τ (same side, same clipping, same anti-windup
         // decision); the tanh is not evaluated. This is the saturated case (a
         // robot held by its tether, stuck, or far behind its reference). The
-        // margin covers the rounding of τ; NaN/inf fail the test.
-        let margin = 1e-9 * (fabs(tau_eq) + beta);
-        let saturated = fabs(tau_eq) - (beta + margin) > limit;
+        // factor 1 + 1e-9 leaves |τ_eq| − β − limit > 0.5e-9·(|τ_eq| + β), far
+        // above the rounding of τ (≈ 4e-16·(|τ_eq| + β)); NaN/inf fail the test.
+        let saturated = fabs(tau_eq) > (limit + beta) * (1.0 + 1e-9);
         let (mut tau, mut s) = if saturated {
             (tau_eq, sliding(e0))
         } else {
@@ -494,6 +494,8 @@ impl SlidingModeTracker {
             // the tanh is not evaluated again.
             let lipschitz = 3.0 * fabs(s_held - s) / epsilon;
             let change = beta * if lipschitz < 2.0 { lipschitz } else { 2.0 };
+            // The margin covers the rounding of both evaluations of τ.
+            let margin = 1e-9 * (fabs(tau_eq) + beta);
             if saturated || fabs(tau) - (change + margin) > limit {
                 s = s_held;
             } else {
