@@ -243,7 +243,11 @@ pub fn clamp_sym(x: Real, limit: Real) -> Real {
 #[inline(always)]
 #[allow(clippy::eq_op)] // x − x is the point: it is not 0 for ±inf and NaN
 pub fn all_finite<const N: usize>(xs: [Real; N]) -> bool {
-    xs.iter().fold(0.0, |acc, &x| acc + (x - x)) == 0.0
+    // Summed from the first difference (a leading `0.0 +` is not folded away).
+    let Some((&first, rest)) = xs.split_first() else {
+        return true;
+    };
+    rest.iter().fold(first - first, |acc, &x| acc + (x - x)) == 0.0
 }
 
 /// `x` if finite, else `fallback`.
