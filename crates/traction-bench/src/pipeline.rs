@@ -9,6 +9,12 @@
 //! inputs each pipeline saw are recorded; [`replay`] runs fresh pipelines over
 //! them, which reproduces the closed loop exactly (the pipeline is
 //! deterministic), so its cost is the pipeline's alone.
+//!
+//! Two workloads ([`Workload`]): the thesis's experiment (tethered: grip, loss,
+//! pure slip, the tracker saturated while the robot is held) and the same rig
+//! untethered (the robot follows the reference, the tracker stays inside its
+//! boundary layer). The cost per step depends on the regime (a saturated
+//! tracker skips its tanh), so both are measured.
 use traction_core::pipeline::{
     Pipeline, PipelineConfig, PipelineInput, Position, SmcSettings, TractionSettings,
 };
@@ -46,9 +52,34 @@ pub fn config(s: &Scenario) -> PipelineConfig {
     c
 }
 
-/// The Table 2 rig.
-pub fn scenario() -> Scenario {
-    Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).expect("table2.toml")
+/// What the recorded closed loop does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Workload {
+    /// The Table 2 rig as in the thesis: pulling on the tether, the wheels lose
+    /// their grip and slip; the tracker is saturated while the robot is held.
+    Tethered,
+    /// The same rig without the tether: the robot follows the reference, the
+    /// wheels keep their grip, the tracker works inside its boundary layer.
+    Free,
+}
+
+impl Workload {
+    /// `tethered` or `free`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "tethered" => Some(Workload::Tethered),
+            "free" => Some(Workload::Free),
+            _ => None,
+        }
+    }
+}
+
+/// The Table 2 rig (tether as `workload` says).
+pub fn scenario(workload: Workload) -> Scenario {
+    let mut s =
+        Scenario::from_toml(include_str!("../../../scenarios/table2.toml")).expect("table2.toml");
+    s.tether.enabled = workload == Workload::Tethered;
+    s
 }
 
 /// Deterministic noise in [−1, 1) (a 64-bit LCG).
@@ -65,8 +96,8 @@ impl Noise {
 }
 
 /// `steps` control steps of the closed loop; the inputs of both pipelines.
-pub fn record(steps: usize) -> Vec<[PipelineInput; 2]> {
-    let s = scenario();
+pub fn record(steps: usize, workload: Workload) -> Vec<[PipelineInput; 2]> {
+    let s = scenario(workload);
     let cfg = config(&s);
     let mut p = [
         Pipeline::new(cfg).expect("valid config"),
@@ -133,7 +164,7 @@ pub fn replay_on(p: &mut [Pipeline; 2], inputs: &[[PipelineInput; 2]], dt: f64) 
 fn scenario_cached() -> Scenario {
     use std::sync::OnceLock;
     static S: OnceLock<Scenario> = OnceLock::new();
-    S.get_or_init(scenario).clone()
+    S.get_or_init(|| scenario(Workload::Tethered)).clone()
 }
 
 #[cfg(test)]
@@ -141,26 +172,41 @@ mod tests {
     use super::*;
     use traction_core::detect::TractionState;
 
-    #[test]
-    fn replay_reproduces_the_closed_loop_and_visits_every_state() {
-        let inputs = record(1000);
-        let s = scenario();
-        let cfg = config(&s);
+    /// States visited, the share of saturated steps and the largest |ν| of the
+    /// first wheel over a recording.
+    fn run(workload: Workload) -> (std::collections::HashSet<u8>, f64, f64) {
+        let inputs = record(1000, workload);
+        let cfg = config(&scenario(workload));
         let mut p = [Pipeline::new(cfg).unwrap(), Pipeline::new(cfg).unwrap()];
         let mut states = std::collections::HashSet::new();
-        let mut max_nu: f64 = 0.0;
+        let (mut max_nu, mut saturated): (f64, usize) = (0.0, 0);
         for x in &inputs {
             let o = *p[0].step(x[0], 0.01);
             p[1].step(x[1], 0.01);
             states.insert(o.state as u8);
             max_nu = max_nu.max(o.traction_torque.abs());
+            saturated += usize::from(o.flags & traction_core::flags::SATURATED != 0);
             assert!(o.voltage.is_finite() && o.voltage.abs() <= 12.0);
         }
-        // The run goes through grip, traction loss and pure slip, and the
-        // traction controller acts: every block does real work.
+        assert_eq!(replay(&inputs, 0.01), replay(&inputs, 0.01));
+        (states, saturated as f64 / inputs.len() as f64, max_nu)
+    }
+
+    #[test]
+    fn tethered_run_visits_every_state_and_saturates() {
+        let (states, saturated, max_nu) = run(Workload::Tethered);
+        // Grip, traction loss and pure slip, and the traction controller acts:
+        // every block does real work; held by the tether, the tracker saturates.
         assert!(states.contains(&(TractionState::Grip as u8)), "{states:?}");
         assert!(states.len() >= 3, "{states:?}");
         assert!(max_nu > 0.05, "ν = {max_nu}");
-        assert_eq!(replay(&inputs, 0.01), replay(&inputs, 0.01));
+        assert!(saturated > 0.5, "saturated on {saturated:.2} of the steps");
+    }
+
+    #[test]
+    fn free_run_tracks_without_saturating() {
+        let (states, saturated, _) = run(Workload::Free);
+        assert!(states.contains(&(TractionState::Grip as u8)), "{states:?}");
+        assert!(saturated < 0.1, "saturated on {saturated:.2} of the steps");
     }
 }
