@@ -447,7 +447,7 @@ impl SlidingModeTracker {
         let mut epsilon = p.epsilon;
         if p.discrete_layer && dt_good {
             let floor = 3.0 * beta * dt / p.inertia_min;
-            if floor > epsilon && floor.is_finite() {
+            if floor > epsilon && floor < Real::INFINITY {
                 epsilon = floor;
             }
         }
