@@ -50,6 +50,17 @@
 //!    [`crate::control::traction`], "Sampled implementation".
 //! 9. **Final guard:** u is clipped to ±`motor.voltage_limit`; a NaN maps to 0.
 //!
+//! ## Cost
+//! ≈ 560–590 instructions per step on x86-64 with every block on (`make bench`,
+//! docs/benchmarks.md), no allocation, no panic. The blocks are inlined through
+//! crate-private variants that skip what the pipeline already knows, each
+//! asserted in the test builds: `dt` is checked once; the filter's voltage is
+//! finite (its own clipped command, or a measured one checked here); the
+//! accelerometer block holds `accel_limit`, so one comparison refuses NaN, ±inf
+//! and implausible samples; the tracker's τ is finite and within the actuator
+//! that the traction controller shares, so it is not clipped twice; ν is finite
+//! by construction; the final guard is a clamp that changes nothing.
+//!
 //! # Bad input
 //! * `dt <= 0`, non-finite or above `max_dt`: nothing is stepped or stored (not even the position
 //!   sample); the previous output is repeated with `flags = BAD_DT`.
@@ -950,11 +961,11 @@ impl Pipeline {
             true,
         );
         fl |= tc.flags;
-        // 9. Final guard (the blocks already clip; this is the contract).
+        // 9. Final guard: the contract, kept although the actuator already clips
+        // (and flags SATURATED) and never gives NaN: a clamp that, by
+        // construction, changes nothing (asserted in the test builds).
         let voltage = clamp_sym(tc.voltage, self.cfg.motor.voltage_limit);
-        if voltage != tc.voltage {
-            fl |= flags::SATURATED;
-        }
+        debug_assert!(voltage == tc.voltage, "guard clipped {}", tc.voltage);
         self.last_voltage = voltage;
         let out = &mut self.last;
         out.tracker_torque = tau;
