@@ -44,7 +44,7 @@ pub struct DetectorConfig {
     /// α̂ above which traction is lost whatever α̇̂ (a slow rise) [rad/s],
     /// must be ≥ `onset_slip`. Default 2.0.
     pub loss_slip: Real,
-    /// The onset condition must hold this long before the state changes [s],
+    /// The onset condition must hold this long before the state changes \[s\],
     /// [0, 10]. Default 0.03.
     pub onset_hold: Real,
     /// |v̂/r| below which, with a large α̂, the wheel is in pure slip [rad/s],
@@ -52,16 +52,16 @@ pub struct DetectorConfig {
     pub pure_slip_ground_speed: Real,
     /// |α̇̂| below which the slip is steady (pure slip) [rad/s²], (0, 1e4]. Default 3.0.
     pub pure_slip_rate: Real,
-    /// The pure-slip condition must hold this long [s], [0, 10]. Default 0.1.
+    /// The pure-slip condition must hold this long \[s\], [0, 10]. Default 0.1.
     pub pure_slip_hold: Real,
     /// α̂ below which the wheel counts as gripping again [rad/s], (0, onset_slip].
     /// Default 0.3.
     pub release_slip: Real,
-    /// α̂ must stay below `release_slip` this long to return to grip [s], [0, 10].
+    /// α̂ must stay below `release_slip` this long to return to grip \[s\], [0, 10].
     /// Default 0.2.
     pub release_hold: Real,
     /// Time constant of the low-pass on α̇̂ before it is compared with the rate
-    /// thresholds [s], [0, 10]; 0 = none. The thesis judges the *time average* of
+    /// thresholds \[s\], [0, 10]; 0 = none. The thesis judges the *time average* of
     /// α̇ (Sec. 3.7.2): a raw α̇̂ carries the accelerometer's vibration. Default 0.05.
     pub rate_time_constant: Real,
 }
@@ -141,7 +141,7 @@ pub struct DetectorOutput {
     pub state: TractionState,
     /// `true` on the step the state changed.
     pub changed: bool,
-    /// Time spent in the current state [s].
+    /// Time spent in the current state \[s\].
     pub time_in_state: Real,
     /// The low-passed α̇̂ the thresholds were compared with [rad/s²].
     pub alpha_dot_mean: Real,

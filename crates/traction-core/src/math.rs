@@ -261,7 +261,7 @@ pub fn finite_or(x: Real, fallback: Real) -> Real {
 }
 
 /// Discrete first-order low-pass coefficient for cutoff `wc` [rad/s] and step `dt`
-/// [s]: the exact zero-order-hold pole, `1 - exp(-wc dt)`.
+/// \[s\]: the exact zero-order-hold pole, `1 - exp(-wc dt)`.
 #[inline]
 pub fn lowpass_coeff(wc: Real, dt: Real) -> Real {
     1.0 - exp(-wc * dt)

@@ -16,7 +16,7 @@
 //! `traction-ffi`.
 //!
 //! ## One step, in order (the documented discretisation)
-//! For a step of length `dt` [s] ending at the current sample:
+//! For a step of length `dt` \[s\] ending at the current sample:
 //!
 //! 1. **Position.** Counts are unwrapped modulo `2^counter_bits`: the delta
 //!    `Δc = sign_extend_{bits}(c − c_prev)` is added to an `i64` position (no
@@ -138,7 +138,7 @@ pub struct EncoderConfig {
     /// Counts per wheel revolution N [counts/rev], [1, 1e9]. Default 4096 (1024 CPR
     /// quadrature, the thesis's rig).
     pub counts_per_rev: Real,
-    /// Width of the hardware counter [bits], [2, 64]: counts are unwrapped modulo
+    /// Width of the hardware counter \[bits\], [2, 64]: counts are unwrapped modulo
     /// 2^bits (16 for a 16-bit timer, 32 for an `int32_t` counter). Default 64.
     pub counter_bits: u32,
     /// An angle input wraps (e.g. an absolute encoder in [0, 2π)): its deltas are
@@ -171,7 +171,7 @@ pub struct MotorConfig {
     pub damping: Real,
     /// K, stall torque per volt K_t·N/R_m [N·m/V], (0, 1e3]. Default 0.117.
     pub torque_per_volt: Real,
-    /// Amplifier limit u_max [V], (0, 1e3]. Default 12. Every output voltage is
+    /// Amplifier limit u_max \[V\], (0, 1e3]. Default 12. Every output voltage is
     /// within ±`voltage_limit`.
     pub voltage_limit: Real,
 }
@@ -193,7 +193,7 @@ impl Default for MotorConfig {
 pub struct FilterSettings {
     /// Which filter. Default [`FilterVariant::Augmented`].
     pub variant: FilterVariant,
-    /// σ_θ of one angle reading [rad], [0, 1]; 0 = the encoder's quantisation
+    /// σ_θ of one angle reading \[rad\], [0, 1]; 0 = the encoder's quantisation
     /// (2π/`counts_per_rev`)/√12. Default 0.
     pub angle_noise: Real,
     /// Extra white noise on the measured speed [rad/s], [0, 100]. Default 0.
@@ -338,16 +338,16 @@ impl Default for TractionSettings {
 /// Validated once by [`PipelineConfig::validate`] / [`Pipeline::new`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PipelineConfig {
-    /// Nominal sample period [s], [1e-6, 10]: the steady-state filter gain is
+    /// Nominal sample period \[s\], [1e-6, 10]: the steady-state filter gain is
     /// checked to exist at this step. The actual `dt` of each step may differ.
     /// Default 0.01 (100 Hz).
     pub sample_period: Real,
-    /// Longest usable step [s], [`sample_period`, 1e3]: a longer `dt` (the loop
+    /// Longest usable step \[s\], [`sample_period`, 1e3]: a longer `dt` (the loop
     /// stalled) is refused like `dt <= 0` ([`flags::BAD_DT`], state held), since
     /// integrating the accelerometer or the model over it is meaningless.
     /// Default 1.
     pub max_dt: Real,
-    /// Wheel radius r [m], [1e-4, 10]. Default 0.05.
+    /// Wheel radius r \[m\], [1e-4, 10]. Default 0.05.
     pub wheel_radius: Real,
     /// Largest plausible |accelerometer sample| [m/s²], (0, 1e4]: a larger one is
     /// treated as missing ([`flags::MISSING_ACCEL`]), so that a glitch cannot enter
@@ -415,7 +415,7 @@ impl PipelineConfig {
         self.build().map(|_| ())
     }
 
-    /// The encoder's angle per count 2π/N [rad].
+    /// The encoder's angle per count 2π/N \[rad\].
     #[inline]
     pub fn rad_per_count(&self) -> Real {
         2.0 * PI / self.encoder.counts_per_rev
@@ -543,9 +543,9 @@ impl PipelineConfig {
 pub enum Position {
     /// No sample this step.
     None,
-    /// Raw counter reading [counts] (unwrapped modulo 2^`counter_bits`).
+    /// Raw counter reading \[counts\] (unwrapped modulo 2^`counter_bits`).
     Counts(i64),
-    /// Wheel angle [rad] (REP-103: positive forward for a wheel on the +y axis
+    /// Wheel angle \[rad\] (REP-103: positive forward for a wheel on the +y axis
     /// turning about it by the right-hand rule); NaN/inf = missing.
     Angle(Real),
 }
@@ -558,12 +558,12 @@ pub struct PipelineInput {
     /// Forward specific force of the accelerometer [m/s²] (gravity included);
     /// NaN/inf = missing.
     pub accel: Real,
-    /// Pitch θ, nose up positive [rad]; NaN = unknown (no gravity removal).
+    /// Pitch θ, nose up positive \[rad\]; NaN = unknown (no gravity removal).
     pub pitch: Real,
-    /// Voltage applied over the interval ending now [V]; read only with
+    /// Voltage applied over the interval ending now \[V\]; read only with
     /// [`VoltageSource::Measured`].
     pub applied_voltage: Real,
-    /// Reference angle θ_r [rad].
+    /// Reference angle θ_r \[rad\].
     pub theta_ref: Real,
     /// Reference speed θ̇_r [rad/s].
     pub omega_ref: Real,
@@ -589,7 +589,7 @@ impl Default for PipelineInput {
 /// Outputs of one pipeline step (estimates, detector, commands, diagnostics).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PipelineOutput {
-    /// Unwrapped wheel angle θ used by the tracker [rad] (the last valid one
+    /// Unwrapped wheel angle θ used by the tracker \[rad\] (the last valid one
     /// when the position is missing; 0 before the first).
     pub theta: Real,
     /// Finite-difference speed Δθ/T fed to the filter [rad/s]; NaN when there was
@@ -620,7 +620,7 @@ pub struct PipelineOutput {
     pub traction_torque: Real,
     /// Applied torque φ = τ + ν [N·m], within ±K·u_max.
     pub torque: Real,
-    /// Final voltage to the amplifier [V], finite, within ±`motor.voltage_limit`.
+    /// Final voltage to the amplifier \[V\], finite, within ±`motor.voltage_limit`.
     pub voltage: Real,
     /// Union of the blocks' flags ([`crate::flags`]).
     pub flags: u32,
@@ -815,7 +815,7 @@ impl Pipeline {
         (u.theta, omega, flags)
     }
 
-    /// One control step: `dt` [s] is the time since the previous call (the
+    /// One control step: `dt` \[s\] is the time since the previous call (the
     /// interval over which the previous command was applied). Returns the output,
     /// which stays readable as [`Pipeline::last_output`] until the next step (it is
     /// `Copy`: `*p.step(..)` keeps a copy). By reference, because the output is

@@ -4,7 +4,7 @@
 //!
 //! Convention: controllers compute a wheel **torque** command τ [N·m] on the
 //! model `J ω̇ = −B ω + τ` (eq. 30), where τ = K·u is the motor torque per volt
-//! `K` [N·m/V] times the voltage `u` [V] and `B` already includes the back-EMF
+//! `K` [N·m/V] times the voltage `u` \[V\] and `B` already includes the back-EMF
 //! damping. The voltage sent to the amplifier is `u = τ / K`, clipped to the
 //! configured limit.
 

@@ -27,7 +27,7 @@ pub struct TrackerConfig {
     pub feedforward: Real,
     /// Inertia feed-forward Ĵ·R_m/K_t [V·s²/rad], [0, 1e3]. Default 0 (not in eq. 24).
     pub inertia_feedforward: Real,
-    /// Actuator limit [V], (0, 1e4]. Default 12.
+    /// Actuator limit \[V\], (0, 1e4]. Default 12.
     pub voltage_limit: Real,
 }
 
@@ -55,9 +55,9 @@ impl TrackerConfig {
 /// Tracker input.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerInput {
-    /// Measured wheel angle θ [rad].
+    /// Measured wheel angle θ \[rad\].
     pub theta: Real,
-    /// Reference angle θ_r [rad].
+    /// Reference angle θ_r \[rad\].
     pub theta_ref: Real,
     /// Reference speed θ̇_r [rad/s].
     pub omega_ref: Real,
@@ -68,11 +68,11 @@ pub struct TrackerInput {
 /// Tracker output.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TrackerOutput {
-    /// Saturated voltage command u [V] (eq. 29).
+    /// Saturated voltage command u \[V\] (eq. 29).
     pub voltage: Real,
-    /// Feed-forward part u_r [V] (eq. 24).
+    /// Feed-forward part u_r \[V\] (eq. 24).
     pub feedforward: Real,
-    /// Angle error θ − θ_r [rad] (x₁, eq. 25).
+    /// Angle error θ − θ_r \[rad\] (x₁, eq. 25).
     pub error: Real,
     /// Integral of the angle error [rad·s].
     pub integral: Real,

@@ -43,7 +43,7 @@ use crate::{Real, STANDARD_GRAVITY};
 /// Configuration of [`AccelConditioner`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AccelConfig {
-    /// Length of the stationary window at the start whose mean is the bias [s],
+    /// Length of the stationary window at the start whose mean is the bias \[s\],
     /// [0, 60]. Default 0.5 (the thesis: the robot stands still 1 s, the first
     /// 0.5 s give the bias). 0 = no calibration (use `initial_bias`).
     pub bias_window: Real,
@@ -89,7 +89,7 @@ pub struct VelocityConfig {
     /// rest). Held during a calibration window (which assumes the robot at rest, so
     /// use a non-zero value with `bias_window` = 0).
     pub initial_velocity: Real,
-    /// Time constant τ of the aiding by a reference velocity [s], [0, 1e4]; 0 = no
+    /// Time constant τ of the aiding by a reference velocity \[s\], [0, 1e4]; 0 = no
     /// aiding (default). Gain per step min(dt/τ, 1); no aiding during calibration.
     pub aiding_time_constant: Real,
 }
@@ -129,7 +129,7 @@ impl VelocityConfig {
 pub struct AccelSample {
     /// Specific force along the forward axis [m/s²] (gravity included, REP-145); NaN = missing.
     pub forward: Real,
-    /// Pitch θ, nose up positive [rad]; NaN = unknown (single-axis sensor).
+    /// Pitch θ, nose up positive \[rad\]; NaN = unknown (single-axis sensor).
     pub pitch: Real,
 }
 

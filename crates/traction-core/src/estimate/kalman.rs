@@ -19,11 +19,11 @@
 //!
 //! # Bad input
 //! A NaN/inf speed is a missing measurement: predict only, flag
-//! [`MISSING_MEASUREMENT`](crate::flags::MISSING_MEASUREMENT). A NaN/inf input: the
-//! last valid input is used, flag [`MISSING_INPUT`](crate::flags::MISSING_INPUT).
-//! `dt <= 0`/non-finite: state held, [`BAD_DT`](crate::flags::BAD_DT). If the state
+//! [`MISSING_MEASUREMENT`]. A NaN/inf input: the
+//! last valid input is used, flag [`MISSING_INPUT`].
+//! `dt <= 0`/non-finite: state held, [`BAD_DT`]. If the state
 //! ever became non-finite it is reset to the last measurement (or 0),
-//! [`STATE_RESET`](crate::flags::STATE_RESET).
+//! [`STATE_RESET`].
 use super::dare::{dare_2x2, dare_scalar, gain_2x2, Mat2};
 use super::WheelModel;
 use crate::error::{check_range, ConfigError};
@@ -35,7 +35,7 @@ use crate::Real;
 /// angles: var = 2·σ_θ²/dt² + σ_ω² [(rad/s)²].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedNoise {
-    /// σ_θ, standard deviation of one angle reading [rad], [0, 1]. For an encoder
+    /// σ_θ, standard deviation of one angle reading \[rad\], [0, 1]. For an encoder
     /// of N counts/rev, quantisation gives (2π/N)/√12 (see [`SpeedNoise::encoder`]).
     pub angle_std: Real,
     /// σ_ω, extra white noise on the speed itself [rad/s], [0, 100] (a tachometer or a
