@@ -23,6 +23,9 @@
 //! converted at the boundary.
 #![allow(non_camel_case_types)]
 #![deny(missing_docs)]
+// The doc comments are also the C header's (cbindgen): "[rad]", "[V]" are units
+// there, not links, and stay unescaped.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use core::ffi::c_char;
 use core::fmt::Write as _;

@@ -46,7 +46,7 @@ pub struct FilterSpec {
     /// Filter used by controllers and reported first: "augmented" or "modified".
     /// Default "augmented" (it estimates α better: docs/benchmarks.md, summary.json).
     pub variant: Variant,
-    /// σ_θ of one angle reading [rad], [0, 1]. Default: encoder quantisation
+    /// σ_θ of one angle reading \[rad\], [0, 1]. Default: encoder quantisation
     /// (2π/counts_per_rev)/√12; required (or `speed_noise`) for logs without counts.
     pub angle_noise: Option<f64>,
     /// Extra white noise on the measured speed [rad/s], [0, 100]. Default 0.
@@ -84,7 +84,7 @@ impl Default for FilterSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AccelSpec {
-    /// Stationary calibration window at the start [s], [0, 60]. Default 0.5.
+    /// Stationary calibration window at the start \[s\], [0, 60]. Default 0.5.
     pub bias_window: f64,
     /// Low-pass cutoff [rad/s], (0, 1e5]. Default 50.
     pub cutoff: f64,
@@ -94,7 +94,7 @@ pub struct AccelSpec {
     /// log that starts moving (then use `bias_window` = 0). Logs only (`traction
     /// analyze`); a scenario refuses a non-zero value.
     pub initial_velocity: f64,
-    /// Odometry aiding of v̂ [s], [0, 1e4]; 0 = off (default). In the offline chain
+    /// Odometry aiding of v̂ \[s\], [0, 1e4]; 0 = off (default). In the offline chain
     /// v̂ ← v̂ + (dt/τ)(r·ω̂ − v̂) while the detector says grip (state 0), none
     /// otherwise: the accelerometer's drift is bounded (a bias b gives b·τ instead of
     /// b·t) at the price of pulling α̂ toward 0 with time constant τ during grip.
@@ -127,19 +127,19 @@ pub struct DetectorSpec {
     pub onset_slip_rate: f64,
     /// [rad/s]
     pub loss_slip: f64,
-    /// [s]
+    /// \[s\]
     pub onset_hold: f64,
     /// [rad/s]
     pub pure_slip_ground_speed: f64,
     /// [rad/s²]
     pub pure_slip_rate: f64,
-    /// [s]
+    /// \[s\]
     pub pure_slip_hold: f64,
     /// [rad/s]
     pub release_slip: f64,
-    /// [s]
+    /// \[s\]
     pub release_hold: f64,
-    /// [s]
+    /// \[s\]
     pub rate_time_constant: f64,
 }
 
@@ -202,7 +202,7 @@ pub struct EstimatorSpec {
 }
 
 impl EstimatorSpec {
-    /// Validate against a nominal step `dt` [s].
+    /// Validate against a nominal step `dt` \[s\].
     pub fn validate(&self, dt: f64) -> Result<(), ScenarioError> {
         let f = &self.filter;
         if let Some(a) = f.angle_noise {
@@ -378,7 +378,7 @@ pub struct ModelSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OfflineSpec {
-    /// Wheel radius [m].
+    /// Wheel radius \[m\].
     pub wheel_radius: f64,
     /// Motor model, or null for a kinematic filter.
     #[serde(default)]
@@ -430,7 +430,7 @@ pub struct OfflineChain {
 }
 
 impl OfflineChain {
-    /// A chain at the start of a log. `dt_nom` [s], (0, 1e3]: the step used for the
+    /// A chain at the start of a log. `dt_nom` \[s\], (0, 1e3]: the step used for the
     /// first sample and for the augmented filter's gain (the median step of the log,
     /// [`nominal_dt`], for results equal to [`run_offline`]'s).
     ///
@@ -479,18 +479,18 @@ impl OfflineChain {
         })
     }
 
-    /// The nominal step [s] given to [`OfflineChain::new`].
+    /// The nominal step \[s\] given to [`OfflineChain::new`].
     pub fn nominal_dt(&self) -> f64 {
         self.dt_nom
     }
 
-    /// Steps run so far have ended at this time [s] (None before the first).
+    /// Steps run so far have ended at this time \[s\] (None before the first).
     pub fn last_time(&self) -> Option<f64> {
         self.last_t
     }
 
-    /// One step at time `t` [s]: `omega` [rad/s] (NaN = no sample), `input` (NaN =
-    /// unknown), `accel` forward specific force [m/s²] (NaN = missing), `pitch` [rad]
+    /// One step at time `t` \[s\]: `omega` [rad/s] (NaN = no sample), `input` (NaN =
+    /// unknown), `accel` forward specific force [m/s²] (NaN = missing), `pitch` \[rad\]
     /// (NaN = unknown). Returns the values of [`OFFLINE_COLUMNS`], in order. The step's
     /// dt is `t` minus the previous call's `t` (the nominal step for the first; a
     /// non-increasing step is flagged `BAD_DT` and held).
@@ -594,9 +594,9 @@ fn check_lengths(
 /// Run one wheel's estimation chain over a log already on one timeline: an
 /// [`OfflineChain`] with the log's [`nominal_dt`], run once over all of it.
 ///
-/// `t` [s] (increasing; a non-increasing step is flagged `BAD_DT` and held),
+/// `t` \[s\] (increasing; a non-increasing step is flagged `BAD_DT` and held),
 /// `omega` [rad/s] (NaN = no sample at this step), `input` (NaN = unknown),
-/// `accel` forward specific force [m/s²] (NaN = missing), `pitch` [rad] or NaN.
+/// `accel` forward specific force [m/s²] (NaN = missing), `pitch` \[rad\] or NaN.
 /// Returns the columns of [`OFFLINE_COLUMNS`].
 pub fn run_offline(
     spec: &OfflineSpec,

@@ -23,7 +23,7 @@ pub enum FaultKind {
     AccelNan,
     /// The wheel's normal load is scaled by `value` ∈ [0, 1] (0 = lifted off the ground).
     WheelLift,
-    /// The amplifier saturates at ±`value` [V] (below the controller's own limit).
+    /// The amplifier saturates at ±`value` \[V\] (below the controller's own limit).
     ActuatorLimit,
 }
 
@@ -49,9 +49,9 @@ pub struct Fault {
     /// Which wheel ("both", "right", "left"). Default "both".
     #[serde(default)]
     pub wheel: WheelSelect,
-    /// Start of the window [s], [0, 600].
+    /// Start of the window \[s\], [0, 600].
     pub start: f64,
-    /// End of the window [s], > start; omitted = until the end of the run.
+    /// End of the window \[s\], > start; omitted = until the end of the run.
     #[serde(default)]
     pub end: Option<f64>,
     /// The fault's magnitude (see [`FaultKind`]; unused by stuck/NaN faults). Default 0.

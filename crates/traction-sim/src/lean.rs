@@ -100,7 +100,7 @@ pub struct LeanOptions {
     pub tire: TireEval,
     /// Sensors and estimator.
     pub sensing: Sensing,
-    /// Length of the steady window at the end of the run [s] (the Table 2
+    /// Length of the steady window at the end of the run \[s\] (the Table 2
     /// metrics use 2 s).
     pub steady_window: f64,
 }
@@ -123,13 +123,13 @@ impl Default for LeanOptions {
 /// `traction.control_experiments.run_metrics`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Summary {
-    /// `truth.x` of the last sample [m].
+    /// `truth.x` of the last sample \[m\].
     pub final_x: f64,
-    /// Maximum of `truth.x` [m].
+    /// Maximum of `truth.x` \[m\].
     pub displacement: f64,
-    /// Mean of `truth.tether_force` over the steady window [N].
+    /// Mean of `truth.tether_force` over the steady window \[N\].
     pub steady_force: f64,
-    /// Maximum of `truth.tether_force` [N].
+    /// Maximum of `truth.tether_force` \[N\].
     pub peak_force: f64,
     /// Maximum of the right wheel's `est.<variant>.right.ground_speed` [rad/s].
     pub max_v_over_r: f64,
@@ -139,7 +139,7 @@ pub struct Summary {
     pub alpha_ss: [f64; 2],
     /// Mean of `truth.<wheel>.alpha` over the steady window, right, left [rad/s].
     pub alpha_ss_true: [f64; 2],
-    /// Maximum |applied voltage| over the run, right, left [V].
+    /// Maximum |applied voltage| over the run, right, left \[V\].
     pub max_voltage: [f64; 2],
     /// The grip multipliers drawn for this seed (right, left).
     pub grip: [f64; 2],

@@ -32,7 +32,7 @@ pub struct WheelParams {
     pub coulomb: f64,
     /// Breakaway torque [N·m].
     pub stiction: f64,
-    /// Normal load [N].
+    /// Normal load \[N\].
     pub normal: f64,
     /// Tire curve of this wheel.
     pub mf: MagicFormula,
@@ -43,13 +43,13 @@ pub struct WheelParams {
 /// State of one drive wheel.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct WheelState {
-    /// Angle [rad].
+    /// Angle \[rad\].
     pub theta: f64,
     /// Speed [rad/s].
     pub omega: f64,
-    /// Tread deflection [m].
+    /// Tread deflection \[m\].
     pub deflection: f64,
-    /// Last traction force [N].
+    /// Last traction force \[N\].
     pub force: f64,
 }
 
@@ -60,15 +60,15 @@ pub struct Plant {
     pub wheels: [WheelParams; 2],
     /// Wheel states, right then left.
     pub ws: [WheelState; 2],
-    /// Position from the start [m].
+    /// Position from the start \[m\].
     pub x: f64,
     /// Speed [m/s].
     pub v: f64,
     /// Last acceleration [m/s²].
     pub accel: f64,
-    /// Sinkage [m].
+    /// Sinkage \[m\].
     pub sinkage: f64,
-    /// Last tether force [N].
+    /// Last tether force \[N\].
     pub tether_force: f64,
     /// Scale of each wheel's normal load (1 on the ground, 0 lifted; fault injection).
     pub normal_scale: [f64; 2],
@@ -174,12 +174,12 @@ impl Plant {
         })
     }
 
-    /// Wheel radius [m].
+    /// Wheel radius \[m\].
     pub fn radius(&self) -> f64 {
         self.radius
     }
 
-    /// Static tether force at `x` [N]: c0 + c1 x + c2 x², flat beyond the vertex, ≥ 0.
+    /// Static tether force at `x` \[N\]: c0 + c1 x + c2 x², flat beyond the vertex, ≥ 0.
     pub fn tether_static(coef: &[f64; 3], x: f64) -> f64 {
         let [c0, c1, c2] = *coef;
         let mut xc = x;
@@ -202,7 +202,7 @@ impl Plant {
         }
     }
 
-    /// Pitch of the robot [rad], nose up positive: the drive axle (front) sinks.
+    /// Pitch of the robot \[rad\], nose up positive: the drive axle (front) sinks.
     pub fn pitch(&self) -> f64 {
         -(self.sinkage / self.wheelbase).atan()
     }
@@ -229,7 +229,7 @@ impl Plant {
         }
     }
 
-    /// Advance by `h` [s] with voltages `u` = [right, left] [V] held.
+    /// Advance by `h` \[s\] with voltages `u` = [right, left] \[V\] held.
     pub fn step(&mut self, u: [f64; 2], h: f64) {
         self.step_with(&Exact, u, h)
     }

@@ -60,11 +60,11 @@ pub(crate) fn check(field: &str, v: f64, min: f64, max: f64) -> Result<(), Scena
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Timing {
-    /// Simulated time [s], (0, 600]. Default 6.
+    /// Simulated time \[s\], (0, 600]. Default 6.
     pub duration: f64,
-    /// Plant integration rate [Hz], [1000, 100000]. Default 1000.
+    /// Plant integration rate \[Hz\], [1000, 100000]. Default 1000.
     pub plant_rate: f64,
-    /// Sensor sampling and control rate [Hz], [1, 10000], must divide `plant_rate`.
+    /// Sensor sampling and control rate \[Hz\], [1, 10000], must divide `plant_rate`.
     /// Default 100 (the thesis's dSPACE rate).
     pub control_rate: f64,
 }
@@ -83,19 +83,19 @@ impl Default for Timing {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Robot {
-    /// Total mass [kg], (0, 1000]. Default 3.8.
+    /// Total mass \[kg\], (0, 1000]. Default 3.8.
     pub mass: f64,
-    /// Drive-wheel radius r [m], (0, 2]. Default 0.05.
+    /// Drive-wheel radius r \[m\], (0, 2]. Default 0.05.
     pub wheel_radius: f64,
     /// Share of the weight on the two drive wheels (the rest on the training
     /// wheel) [-], (0, 1]. Default 0.8.
     pub drive_load_fraction: f64,
-    /// Distance between the drive axle and the training wheel [m], (0, 10]; turns
+    /// Distance between the drive axle and the training wheel \[m\], (0, 10]; turns
     /// sinkage into pitch. Default 0.15.
     pub wheelbase: f64,
-    /// Static rolling resistance of the training wheel (breakaway) [N], [0, 1e4]. Default 0.6.
+    /// Static rolling resistance of the training wheel (breakaway) \[N\], [0, 1e4]. Default 0.6.
     pub rolling_static: f64,
-    /// Coulomb rolling resistance of the training wheel [N], [0, 1e4], ≤ `rolling_static`. Default 0.5.
+    /// Coulomb rolling resistance of the training wheel \[N\], [0, 1e4], ≤ `rolling_static`. Default 0.5.
     pub rolling_coulomb: f64,
     /// Viscous drag [N·s/m], [0, 1e4]. Default 0.5.
     pub rolling_viscous: f64,
@@ -132,7 +132,7 @@ pub struct Motor {
     pub stiction: f64,
     /// Wheel + reflected rotor inertia [kg·m²], (0, 100]. Default 1.0e-3.
     pub inertia: f64,
-    /// Amplifier voltage limit [V], (0, 1000]. Default 12.
+    /// Amplifier voltage limit \[V\], (0, 1000]. Default 12.
     pub voltage_limit: f64,
 }
 
@@ -206,7 +206,7 @@ pub struct Surface {
     pub d: Option<f64>,
     /// Magic Formula E [-].
     pub e: Option<f64>,
-    /// Contact relaxation length σ [m], [1e-4, 1]: the tread deflection that builds
+    /// Contact relaxation length σ \[m\], [1e-4, 1]: the tread deflection that builds
     /// the force (a spring at standstill). Default 0.01.
     pub relaxation_length: f64,
     /// Contact damping per wheel [N·s/m], [0, 1e4]. Default 40.
@@ -254,9 +254,9 @@ impl Default for Surface {
 #[serde(default, deny_unknown_fields)]
 pub struct Terrain {
     /// Extra static resistance of the terrain against vehicle motion (breakaway,
-    /// e.g. the sand ahead of the wheels) [N], [0, 1e4]. Default 0.
+    /// e.g. the sand ahead of the wheels) \[N\], [0, 1e4]. Default 0.
     pub static_resistance: f64,
-    /// Extra Coulomb resistance while moving [N], [0, 1e4], ≤ `static_resistance`. Default 0.
+    /// Extra Coulomb resistance while moving \[N\], [0, 1e4], ≤ `static_resistance`. Default 0.
     pub coulomb_resistance: f64,
     /// Static resistance of the terrain against each wheel's rotation (sand packed
     /// around the wheel) [N·m], [0, 1e3]. Default 0.
@@ -266,7 +266,7 @@ pub struct Terrain {
     pub wheel_coulomb_resistance: f64,
     /// Sinkage rate per metre of slip at the rim [m/m], [0, 1]. Default 0 (no digging).
     pub dig_rate: f64,
-    /// Maximum sinkage [m], [0, 1]. Default 0.01 (1 cm of sand).
+    /// Maximum sinkage \[m\], [0, 1]. Default 0.01 (1 cm of sand).
     pub max_sinkage: f64,
     /// Relative grip gained at full sinkage (firmer ground below) [-], [0, 10]. Default 0.
     pub sinkage_grip: f64,
@@ -287,7 +287,7 @@ impl Default for Terrain {
 }
 
 /// The tether: a linear potentiometer's string pulling the robot back.
-/// Force F(x) = c0 + c1·x + c2·x² [N] (x [m] from the start), only pulling
+/// Force F(x) = c0 + c1·x + c2·x² \[N\] (x \[m\] from the start), only pulling
 /// (F ≥ 0), flat beyond the parabola's vertex (Sec. 3.6.3, DESIGN.md 3.9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -342,7 +342,7 @@ pub struct Accelerometer {
     /// Motor vibration at the sensor per rad/s of wheel speed, before the mount
     /// [m/s² per rad/s], [0, 100]. Default 0.02.
     pub vibration: f64,
-    /// Foam mount natural frequency (mechanical low-pass) [Hz], (0, 1e4]. Default 10.
+    /// Foam mount natural frequency (mechanical low-pass) \[Hz\], (0, 1e4]. Default 10.
     pub mount_frequency: f64,
     /// Resolution of the sampled value [m/s²], [0, 1]. Default 0.03 (16-bit ADC on
     /// ±10 V at 100 mV/g: 3 mg).
@@ -379,7 +379,7 @@ pub struct Sensors {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Reference {
-    /// Time the ramp starts [s], [0, 600]. Default 1 (1 s at rest for calibration).
+    /// Time the ramp starts \[s\], [0, 600]. Default 1 (1 s at rest for calibration).
     pub start: f64,
     /// Ramp slope [rad/s²], (0, 1e4]. Default 3.
     pub ramp_rate: f64,
@@ -616,7 +616,7 @@ pub struct Traction {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bound_damping: Option<f64>,
     /// Time constant T_ν of a first-order low-pass on the correction ν before it
-    /// is summed with τ [s], [0, 10]; 0 = the static law as printed. The law is
+    /// is summed with τ \[s\], [0, 10]; 0 = the static law as printed. The law is
     /// a continuous-time design: sampled at `timing.control_rate` on a wheel whose
     /// own time constant J/B is a few samples, its slope dν/dα at the operating
     /// point (≈ 1.2·|τ|/α_ss N·m per rad/s for η = 1) makes the sampled loop
