@@ -6,7 +6,8 @@ to a markdown page (``docs/benchmarks.md``) with the machine it came from::
     python -m traction.bench --out docs/benchmarks.md [--quick]
 
 1. **Per-wheel pipeline** (``traction_core::pipeline``, every block on), fed
-   with the inputs of a closed loop on the simulated Table 2 rig:
+   with the inputs of a closed loop on the simulated Table 2 rig, tethered (the
+   thesis's experiment) and free (the same rig without its tether):
    instructions per wheel-step under ``valgrind --tool=callgrind`` (two run
    lengths, difference) and ns per wheel-step (median of repeats); beside it
    ``filterpy.kalman.KalmanFilter`` predict + update (2 states) in Python.
@@ -212,7 +213,7 @@ def _native_lean(exe: Path, scenario: Path, n: int, duration: float, sensing: st
     return float(json.loads(out)["median_steps_per_s"])
 
 
-def _callgrind(exe: Path, n: int, out: Path) -> tuple[int, str]:
+def _callgrind(exe: Path, n: int, out: Path, workload: str = "tethered") -> tuple[int, str]:
     _run(
         [
             "valgrind",
@@ -221,6 +222,8 @@ def _callgrind(exe: Path, n: int, out: Path) -> tuple[int, str]:
             f"--callgrind-out-file={out}",
             str(exe),
             str(n),
+            "1",
+            workload,
         ]
     )
     text = out.read_text(errors="replace")
@@ -252,9 +255,19 @@ def _short(fn: str) -> str:
     return "::".join(parts[-2:]) if len(parts) > 1 else fn
 
 
+#: The recordings the pipeline is measured on (``pipeline_steps``' WORKLOAD):
+#: the Table 2 rig as in the thesis, and the same rig without its tether.
+WORKLOADS = ("tethered", "free")
+
+
 def bench_pipeline(quick: bool, build: bool, workdir: Path) -> dict:
-    """Section 1: the pipeline's cost per wheel-step, and filterpy's Kalman filter."""
-    res: dict = {}
+    """Section 1: the pipeline's cost per wheel-step on both recordings, and
+    filterpy's Kalman filter.
+
+    ``res["workloads"][name]`` holds ``instructions`` (baseline x86-64),
+    ``instructions_v3`` (x86-64-v3 build, when this CPU runs it), ``ns`` and
+    ``ns_runs``; ``top_functions`` is the tethered recording's breakdown."""
+    res: dict = {"workloads": {w: {} for w in WORKLOADS}}
     exe = None
     try:
         exe = _pipeline_binary(build)
@@ -263,37 +276,40 @@ def bench_pipeline(quick: bool, build: bool, workdir: Path) -> dict:
     if exe is not None:
         n_time = 1000 if quick else 5000
         reps = 5 if quick else 21
-        out = json.loads(_run([str(exe), str(n_time), str(reps)]).stdout)
-        res["ns_per_wheel_step"] = out["median_ns_per_wheel_step"]
-        res["ns_runs"] = out["ns_per_wheel_step"]
+        for w in WORKLOADS:
+            out = json.loads(_run([str(exe), str(n_time), str(reps), w]).stdout)
+            res["workloads"][w]["ns"] = out["median_ns_per_wheel_step"]
+            res["workloads"][w]["ns_runs"] = out["ns_per_wheel_step"]
         if shutil.which("valgrind"):
             n1, n2 = (100, 300) if quick else (500, 2500)
-            c1, ann1 = _callgrind(exe, n1, workdir / "cg1.out")
-            c2, ann2 = _callgrind(exe, n2, workdir / "cg2.out")
-            per = (c2 - c1) / (2 * (n2 - n1))
-            res["instructions_per_wheel_step"] = per
             res["callgrind_steps"] = (n1, n2)
-            s1, s2 = _self_costs(ann1), _self_costs(ann2)
-            rows = []
-            for fn, v in s2.items():
-                d = (v - s1.get(fn, 0)) / (2 * (n2 - n1))
-                if d >= 5:
-                    rows.append((fn, d))
-            rows.sort(key=lambda r: -r[1])
-            res["top_functions"] = rows[:10]
             try:
                 v3 = _pipeline_binary_v3(build)
             except (OSError, subprocess.CalledProcessError) as e:
                 v3, res["v3_note"] = None, f"x86-64-v3 build failed: {e}"
-            if v3 is not None:
-                d1, _ = _callgrind(v3, n1, workdir / "cg1v3.out")
-                d2, _ = _callgrind(v3, n2, workdir / "cg2v3.out")
-                res["instructions_per_wheel_step_v3"] = (d2 - d1) / (2 * (n2 - n1))
+            for w in WORKLOADS:
+                c1, ann1 = _callgrind(exe, n1, workdir / f"cg1{w}.out", w)
+                c2, ann2 = _callgrind(exe, n2, workdir / f"cg2{w}.out", w)
+                res["workloads"][w]["instructions"] = (c2 - c1) / (2 * (n2 - n1))
+                if w == "tethered":
+                    s1, s2 = _self_costs(ann1), _self_costs(ann2)
+                    rows = []
+                    for fn, v in s2.items():
+                        d = (v - s1.get(fn, 0)) / (2 * (n2 - n1))
+                        if d >= 5:
+                            rows.append((fn, d))
+                    rows.sort(key=lambda r: -r[1])
+                    res["top_functions"] = rows[:10]
+                if v3 is not None:
+                    d1, _ = _callgrind(v3, n1, workdir / f"cg1v3{w}.out", w)
+                    d2, _ = _callgrind(v3, n2, workdir / f"cg2v3{w}.out", w)
+                    res["workloads"][w]["instructions_v3"] = (d2 - d1) / (2 * (n2 - n1))
         else:
             res["callgrind_note"] = "valgrind not installed (apt-get install valgrind)"
     res.update(_filterpy(quick))
-    if "ns_per_wheel_step" in res:
-        res["ratio_filterpy"] = res["filterpy_ns_per_step"] / res["ns_per_wheel_step"]
+    ns = res["workloads"]["tethered"].get("ns")
+    if ns:
+        res["ratio_filterpy"] = res["filterpy_ns_per_step"] / ns
     return res
 
 
@@ -636,6 +652,115 @@ def splice_logs(page: str, lg: dict, note: str) -> str:
     return head + body + (("\n" + tail) if tail else "")
 
 
+def render_pipeline(p: dict) -> list[str]:
+    """Section 1 of the page: the pipeline's cost per step on both recordings."""
+    wl = p.get("workloads", {})
+    teth, free = wl.get("tethered", {}), wl.get("free", {})
+    lines = [
+        "## 1. Per-wheel pipeline, cost per step",
+        "",
+        "`traction_core::pipeline::Pipeline::step` with every block on: encoder "
+        "unwrapping, the augmented [ω, d] Kalman filter, the accelerometer path (bias "
+        "window, low-pass, integration), α̂ and α̇̂, the traction detector, the sliding-mode "
+        "tracker (eq. 30–36) and the traction controller (eq. 37–51, ν smoothed), the "
+        "final guard. Inputs: the encoder counts, accelerometer samples (with noise and "
+        "3 mg resolution) and references of a closed loop on the simulated Table 2 rig "
+        "(`crates/traction-bench/src/pipeline.rs`), replayed through fresh pipelines "
+        "(two wheels), on two recordings, because the cost depends on the regime:",
+        "",
+        "* **tethered**: the thesis's experiment; the robot pulls on its tether, the "
+        "wheels go through grip, traction loss and pure slip, and the tracker is "
+        "saturated while the robot is held (where it needs no tanh: τ is ±limit "
+        "whatever it is);",
+        "* **free**: the same rig without the tether; the robot follows the reference, "
+        "the wheels keep their grip, the tracker works inside its boundary layer (one "
+        "tanh per step, and the traction controller's).",
+        "",
+        "Release build, baseline x86-64 (SSE2) unless the row says otherwise.",
+        "",
+        "| per wheel and step | tethered | free | |",
+        "| --- | ---: | ---: | --- |",
+    ]
+
+    def row(label: str, key: str, fmt: str, note: str = "") -> None:
+        if key in teth or key in free:
+            cells = [fmt.format(d[key]) if key in d else "–" for d in (teth, free)]
+            lines.append(f"| {label} | **{cells[0]}** | **{cells[1]}** | {note} |")
+
+    if "callgrind_steps" in p:
+        n1, n2 = p["callgrind_steps"]
+        row(
+            f"instructions (callgrind, ({n2} − {n1}) steps × 2 wheels)",
+            "instructions",
+            "{:.0f}",
+            "goal ≤ 600",
+        )
+    else:
+        lines.append(f"| instructions (callgrind) | – | – | {p.get('callgrind_note', 'not run')} |")
+    row(
+        "instructions, the same code built for x86-64-v3 (`-C target-cpu=x86-64-v3`: "
+        "AVX2's three-operand encoding, no register copies before each operation; "
+        "results bit-identical, Rust does not contract to FMA)",
+        "instructions_v3",
+        "{:.0f}",
+    )
+    if "ns_runs" in teth:
+        row(f"time, Rust pipeline (median of {len(teth['ns_runs'])})", "ns", "{:.0f} ns")
+    lines.append(
+        f"| time, `filterpy.kalman.KalmanFilter` predict + update, 2 states "
+        f"(median of {len(p['filterpy_runs'])}) | **{p['filterpy_ns_per_step'] / 1e3:.1f} µs** "
+        "| | the filter alone |"
+    )
+    if "ratio_filterpy" in p:
+        lines.append(
+            f"| ratio filterpy / whole Rust pipeline | **{p['ratio_filterpy']:.0f}×** | | |"
+        )
+    if p.get("error"):
+        lines.append(f"| | | | {p['error']} |")
+    counts = [d["instructions"] for d in (teth, free) if "instructions" in d]
+    if counts:
+        met = max(counts) <= 600
+        lines += [
+            "",
+            f"The goal of ≤ 600 is **{'met' if met else 'not met'}** on "
+            f"{'both recordings' if met else 'the recording(s) above 600'} "
+            f"(largest: {max(counts):.0f}). How the step is kept short: `dt` is "
+            "checked once and the blocks are inlined through crate-private variants "
+            "that skip what the pipeline already knows (asserted in the test builds: "
+            "the filter's voltage is finite, the accelerometer block holds the "
+            "plausibility limit so one comparison refuses NaN, ±inf and implausible "
+            "samples, the tracker's τ is within the actuator the traction controller "
+            "shares); coefficients that depend only on `dt` are computed once per step "
+            "size (`math::DtMemo`, compared as bits); exp is table-driven (256 entries, "
+            "a degree-4 series: ≈ 25 instructions instead of libm's ≈ 55, within 2 ulps "
+            "of libm); tanh is Cephes' rational approximation below |x| = 0.625 (where "
+            "the boundary layers keep it) and one exp above; the sliding-mode tracker "
+            "skips its tanh when the command is ±limit whatever the tanh is (τ ∈ "
+            "[τ_eq − β, τ_eq + β]) and in the anti-windup re-evaluation when a Lipschitz "
+            "bound shows the command stays clipped — both exact, tested against the law "
+            "written out; the output is written as its values come, not held in "
+            "registers to the end of the step; finiteness tests of several values are "
+            "one comparison (x − x summed). What remains is mostly the arithmetic of "
+            "the laws, the state's loads and stores, and the register copies of the "
+            "two-operand SSE2 encoding (the x86-64-v3 row).",
+        ]
+    if p.get("top_functions"):
+        lines += [
+            "",
+            "Where the instructions go on the tethered recording (callgrind, exclusive "
+            "counts per wheel-step, by source file · function: the blocks are inlined "
+            "into `Pipeline::step`, so the file names the block — `smc.rs` the tracker, "
+            "`kalman.rs` the filter, `traction.rs` the traction controller, `math.rs` "
+            "the shared helpers, exp and tanh, `f64.rs`/`bit.rs` the standard "
+            "library's float tests and flag operations):",
+            "",
+            "| source file · function | instructions |",
+            "| --- | ---: |",
+        ]
+        lines += [f"| `{fn}` | {v:.0f} |" for fn, v in p["top_functions"]]
+    return lines
+
+
 def render(res: dict) -> str:
     """The markdown page of the results."""
     m = res["machine"]
@@ -678,83 +803,7 @@ def render(res: dict) -> str:
         "",
     ]
     p = res["pipeline"]
-    lines += [
-        "## 1. Per-wheel pipeline, cost per step",
-        "",
-        "`traction_core::pipeline::Pipeline::step` with every block on: encoder "
-        "unwrapping, the augmented [ω, d] Kalman filter, the accelerometer path (bias "
-        "window, low-pass, integration), α̂ and α̇̂, the traction detector, the sliding-mode "
-        "tracker (eq. 30–36) and the traction controller (eq. 37–51, ν smoothed), the "
-        "final guard. Inputs: the encoder counts, accelerometer samples (with noise and "
-        "3 mg resolution) and references of a closed loop on the simulated Table 2 rig "
-        "(`crates/traction-bench/src/pipeline.rs`: it goes through grip, traction loss "
-        "and pure slip), replayed through fresh pipelines (two wheels). Release build, "
-        "baseline x86-64 (SSE2).",
-        "",
-        "| | per wheel and step | |",
-        "| --- | ---: | --- |",
-    ]
-    if "instructions_per_wheel_step" in p:
-        n1, n2 = p["callgrind_steps"]
-        lines.append(
-            f"| instructions (callgrind, ({n2} − {n1}) steps × 2 wheels) | "
-            f"**{p['instructions_per_wheel_step']:.0f}** | goal ≤ 600 |"
-        )
-    else:
-        lines.append(f"| instructions (callgrind) | – | {p.get('callgrind_note', 'not run')} |")
-    if "instructions_per_wheel_step_v3" in p:
-        lines.append(
-            "| instructions, the same code built for x86-64-v3 (`-C target-cpu=x86-64-v3`: "
-            "AVX2's three-operand encoding, no register copies before each operation; "
-            "results bit-identical, Rust does not contract to FMA) | "
-            f"**{p['instructions_per_wheel_step_v3']:.0f}** | |"
-        )
-    if "ns_per_wheel_step" in p:
-        lines.append(
-            f"| time, Rust pipeline (median of {len(p['ns_runs'])}) | "
-            f"**{p['ns_per_wheel_step']:.0f} ns** | |"
-        )
-    lines.append(
-        f"| time, `filterpy.kalman.KalmanFilter` predict + update, 2 states "
-        f"(median of {len(p['filterpy_runs'])}) | **{p['filterpy_ns_per_step'] / 1e3:.1f} µs** "
-        "| the filter alone |"
-    )
-    if "ratio_filterpy" in p:
-        lines.append(f"| ratio filterpy / whole Rust pipeline | **{p['ratio_filterpy']:.0f}×** | |")
-    if p.get("error"):
-        lines.append(f"| | | {p['error']} |")
-    if p.get("top_functions"):
-        goal = p.get("instructions_per_wheel_step", 0) <= 600
-        lines += [
-            "",
-            "Where the instructions go (callgrind, exclusive counts per wheel-step, by "
-            "source file · function: the blocks are inlined into `Pipeline::step`, so the "
-            "file names the block — `smc.rs` the tracker, `kalman.rs` the filter, "
-            "`traction.rs` the traction controller, `math.rs` the shared helpers, the "
-            "table-driven exp and the one-exp tanh, `f64.rs`/`bit.rs` the "
-            "standard library's float tests and flag operations):",
-            "",
-            "| source file · function | instructions |",
-            "| --- | ---: |",
-        ]
-        lines += [f"| `{fn}` | {v:.0f} |" for fn, v in p["top_functions"]]
-        if not goal:
-            lines += [
-                "",
-                "The goal of ≤ 600 is **not met**. What is already done: coefficients that "
-                "depend only on `dt` are computed once per step size (`math::DtMemo`), "
-                "`dt` is checked once and the blocks are inlined without their held-output "
-                "copies, tanh costs one `exp`, exp is table-driven (≈ 30 instructions "
-                "instead of libm's ≈ 55, within 2 ulps of libm), and a clamp costs one "
-                "comparison when nothing is clipped. What remains per step: three `exp` "
-                "(g(α) of eq. 40 and the tanh of eq. 34 and 49 depend on the state, not on "
-                "`dt`), ≈ 130 loads and stores of the blocks' state and parameters, ≈ 70 "
-                "register spills of the one inlined function, ≈ 75 loads of constants "
-                "(SSE2 has no floating-point immediates), ≈ 65 register copies that the "
-                "two-operand SSE2 encoding needs (the x86-64-v3 row), and the robustness "
-                "checks of every input and every state (finite, in range, flags) that the "
-                "contract asks for.",
-            ]
+    lines += render_pipeline(p)
     s = res["simulator"]
     r = s["rates"]
     lines += [

@@ -41,3 +41,9 @@ def test_quick_run_writes_the_page(tmp_path):
         assert s["rates"][k] > 0, k
     assert max(s["numpy_max_abs_diff"].values()) < 1e-8
     assert res["sweeps"]["sweep_runs"] == 32
+    # The pipeline is measured on both recordings (when its binary is built).
+    wl = res["pipeline"]["workloads"]
+    assert set(wl) == {"tethered", "free"}
+    if wl["tethered"]:
+        assert wl["free"]["ns"] > 0 and wl["tethered"]["ns"] > 0
+        assert "| per wheel and step | tethered | free | |" in text
