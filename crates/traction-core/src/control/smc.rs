@@ -502,13 +502,15 @@ impl SlidingModeTracker {
                 (tau, s) = law(e0);
             }
         }
-        if tau.is_nan() {
-            tau = 0.0;
-            fl |= flags::STATE_RESET;
-        }
+        // A NaN τ commands zero torque (`Actuator::command`), flagged as a reset,
+        // not as saturation; tested only on the clipped path, where it lands.
         let cmd = p.actuator.command(tau);
         if cmd.saturated {
-            fl |= flags::SATURATED;
+            if tau.is_nan() {
+                fl |= flags::STATE_RESET;
+            } else {
+                fl |= flags::SATURATED;
+            }
         }
 
         let out = Output {
@@ -764,6 +766,20 @@ mod tests {
             assert_eq!(out.e2, before.e2);
             assert!(out.torque.is_finite() && fabs(out.voltage) <= 12.0);
         }
+        // Finite inputs whose law overflows to NaN (inf − inf): zero torque,
+        // flagged as a reset, not as saturation.
+        let mut smc = SlidingModeTracker::new(cfg);
+        let huge = Input {
+            theta: Real::MAX, // e1 = +inf
+            omega: -Real::MAX,
+            theta_ref: -Real::MAX,
+            omega_ref: Real::MAX, // e2 = −inf: K0·e1 + K1·e2 is NaN
+            accel_ref: 0.0,
+        };
+        let out = smc.step(huge, 0.01);
+        assert_eq!((out.torque, out.voltage), (0.0, 0.0), "{out:?}");
+        assert_ne!(out.flags & flags::STATE_RESET, 0, "{:#x}", out.flags);
+        assert_eq!(out.flags & flags::SATURATED, 0, "{:#x}", out.flags);
     }
 
     #[test]
