@@ -208,8 +208,15 @@ def _native_lean_binary(build: bool) -> tuple[Path | None, str]:
     return exe, ""
 
 
-def _native_lean(exe: Path, scenario: Path, n: int, duration: float, sensing: str) -> float:
-    out = _run([str(exe), str(scenario), str(n), f"{duration}", sensing, "1"]).stdout
+def _native_lean(
+    exe: Path, scenario: Path, n: int, duration: float, sensing: str, threads: int = 0
+) -> float:
+    """Run-steps/s of the native ``lean_batch``; ``threads`` > 0 caps rayon's pool
+    (``RAYON_NUM_THREADS``), 0 uses every core."""
+    env = dict(os.environ)
+    if threads > 0:
+        env["RAYON_NUM_THREADS"] = str(threads)
+    out = _run([str(exe), str(scenario), str(n), f"{duration}", sensing, "1"], env=env).stdout
     return float(json.loads(out)["median_steps_per_s"])
 
 
@@ -374,6 +381,7 @@ def bench_simulator(quick: bool, build: bool) -> dict:
     rows: dict[str, list[float]] = {"lean_ideal": [], "numpy": [], "lean_simulated": []}
     if native_exe is not None:
         rows["native_ideal"], rows["native_simulated"] = [], []
+        rows["native_ideal_1thread"] = []
     res["native_note"] = native_note
     ref = None
     np_out = None
@@ -381,6 +389,9 @@ def bench_simulator(quick: bool, build: bool) -> dict:
     for _ in range(reps):
         if native_exe is not None:
             rows["native_ideal"].append(_native_lean(native_exe, carpet, n, duration, "ideal"))
+            rows["native_ideal_1thread"].append(
+                _native_lean(native_exe, carpet, n, duration, "ideal", threads=1)
+            )
         r, rate = lean(sensing="ideal")
         rows["lean_ideal"].append(rate)
         ref = r
@@ -857,6 +868,7 @@ def render(res: dict) -> str:
     ]
     names = [
         ("native_ideal", "**Rust lean, ideal sensing, built for this CPU**"),
+        ("native_ideal_1thread", "Rust lean, ideal sensing, built for this CPU, one thread"),
         ("lean_ideal", "**Rust lean, ideal sensing, Python extension**"),
         ("native_simulated", "Rust lean, simulated sensors + filter, built for this CPU"),
         ("lean_simulated", "Rust lean, simulated sensors + filter, Python extension"),
@@ -884,7 +896,16 @@ def render(res: dict) -> str:
         "same `lean.rs`, compiled with `-C target-cpu=native` (AVX-512 here; NumPy's "
         "ufuncs dispatch to it at run time too)"
         + (f" — {s['native_note']}" if s.get("native_note") else "")
-        + ".",
+        + "."
+        + (
+            f" One thread of it runs {s['vs_numpy']['native_ideal_1thread']:.1f}× the "
+            f"NumPy batch (one process); the two threads scaled "
+            f"{r['native_ideal'] / r['native_ideal_1thread']:.2f}× over one (2 when both "
+            "cores are free: below it the other core was busy with other jobs, and the "
+            "all-core ratio above moves with it)."
+            if "native_ideal_1thread" in r
+            else ""
+        ),
         "",
         f"![throughput](img/{res['figures']['throughput']})",
         "",
