@@ -552,6 +552,7 @@ def _throughput_figure(sim: dict, path: Path) -> str:
 
     labels = {
         "native_ideal": "Rust lean, ideal sensing (native build)",
+        "native_ideal_1thread": "Rust lean, ideal, native, one thread",
         "lean_ideal": "Rust lean, ideal sensing (extension)",
         "native_simulated": "Rust lean, sensors + filter (native)",
         "lean_simulated": "Rust lean, sensors + filter (extension)",
