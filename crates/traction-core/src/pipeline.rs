@@ -833,8 +833,6 @@ impl Pipeline {
             self.last.flags = flags::BAD_DT;
             return &self.last;
         }
-        // Config values are read where they are used (held from here they were
-        // spilled to the stack and read back).
         let (theta, omega_meas, mut fl) = self.position(input.position, dt);
         // The output is written as its values come (not held to the end of the
         // step, where they would have to be kept in registers or spilled).

@@ -293,19 +293,7 @@ impl ModifiedKalman {
         dt: Real,
         input_finite: bool,
     ) -> SpeedEstimate {
-        let mut flags = 0;
-        let u = if input_finite || m.input.is_finite() {
-            self.last_input = m.input;
-            m.input
-        } else {
-            flags |= MISSING_INPUT;
-            self.last_input
-        };
-        let y = m.omega;
-        let have_y = y.is_finite();
-        if !have_y {
-            flags |= MISSING_MEASUREMENT;
-        }
+        let (u, y, have_y, mut flags) = read(m, input_finite, &mut self.last_input);
         if !self.initialized && have_y {
             self.omega = y;
             self.omega_model = y;
@@ -514,19 +502,7 @@ impl AugmentedKalman {
         dt: Real,
         input_finite: bool,
     ) -> SpeedEstimate {
-        let mut flags = 0;
-        let u = if input_finite || m.input.is_finite() {
-            self.last_input = m.input;
-            m.input
-        } else {
-            flags |= MISSING_INPUT;
-            self.last_input
-        };
-        let y = m.omega;
-        let have_y = y.is_finite();
-        if !have_y {
-            flags |= MISSING_MEASUREMENT;
-        }
+        let (u, y, have_y, mut flags) = read(m, input_finite, &mut self.last_input);
         if !self.initialized && have_y {
             self.x = [y, 0.0];
             self.initialized = true;
@@ -570,6 +546,27 @@ impl AugmentedKalman {
             flags,
         }
     }
+}
+
+/// The step's inputs, shared by both filters: `u` (the last finite input when
+/// this one is not: [`MISSING_INPUT`]; not tested with `input_finite`), the
+/// measurement `y`, whether it is usable ([`MISSING_MEASUREMENT`] if not), and
+/// the flags so far.
+#[inline(always)]
+fn read(m: SpeedMeasurement, input_finite: bool, last_input: &mut Real) -> (Real, Real, bool, u32) {
+    let mut flags = 0;
+    let u = if input_finite || m.input.is_finite() {
+        *last_input = m.input;
+        m.input
+    } else {
+        flags |= MISSING_INPUT;
+        *last_input
+    };
+    let have_y = m.omega.is_finite();
+    if !have_y {
+        flags |= MISSING_MEASUREMENT;
+    }
+    (u, m.omega, have_y, flags)
 }
 
 /// Either filter variant behind one interface.
