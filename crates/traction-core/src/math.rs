@@ -26,6 +26,7 @@ unary!(tan, tan, tanf, "Tangent.");
 unary!(sqrt, sqrt, sqrtf, "Square root.");
 unary!(fabs, fabs, fabsf, "Absolute value.");
 unary!(floor, floor, floorf, "Largest integer not greater than x.");
+unary!(ln, log, logf, "Natural logarithm.");
 
 /// 2^(j/256) for j = 0…255, correctly rounded (bit patterns; generated with
 /// 60-digit decimal arithmetic, checked against `libm::exp2` in the tests).

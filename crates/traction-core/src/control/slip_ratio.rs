@@ -345,7 +345,7 @@ mod tests {
         assert!(lam(omega - count) > 1.0);
 
         // The controllers: the λ baseline jumps from no action to a full cut,
-        // the α controller (Table 2 defaults) moves by a few per cent of τ.
+        // the α controller (Table 2's calibration) moves by a few per cent of τ.
         let tau = 1.0;
         let mut sr = controller(SlipRatioParams::default());
         let before = sr.step(Input { omega, v, tau }, dt(0.01));
@@ -362,13 +362,18 @@ mod tests {
         let mut tc = traction::TractionController::new(
             &traction::SlipVelocityParams {
                 smoothing: 0.0,
-                ..traction::SlipVelocityParams::default()
+                ..traction::SlipVelocityParams::table2()
             },
             &rig(),
         )
         .unwrap();
-        let b = tc.step(traction::Input { alpha: a0, tau }, dt(0.01));
-        let a = tc.step(traction::Input { alpha: a1, tau }, dt(0.01));
+        let inp = |alpha: Real| traction::Input {
+            alpha,
+            tau,
+            ..traction::Input::default()
+        };
+        let b = tc.step(inp(a0), dt(0.01));
+        let a = tc.step(inp(a1), dt(0.01));
         assert!(fabs(a.nu - b.nu) < 0.05 * tau, "α: ν {} → {}", b.nu, a.nu);
     }
 

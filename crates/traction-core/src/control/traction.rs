@@ -28,11 +28,65 @@
 //! * **Ĵ_s.** `w`'s inertia is the controller's slip scale, a tuning parameter
 //!   (DESIGN.md 3.8), kept apart from the plant's inertia.
 //!
+//! ## The scale from the robot: the engagement slip α*
+//! `w` enters eq. 49 only through `3w/ε = 3α(1 − e^{−a|α|})/(ε·Ĵ_s)`: only `ε·Ĵ_s`
+//! and `a` matter, and both are slip scales. With `a = 1/α*` and
+//! `ε·Ĵ_s = 3(1 − e^{−1})·α*` ([`ENGAGEMENT_LAYER`]) the law is dimensionless in
+//! `x = α/α*`:
+//!
+//! `ν = −η|τ|·tanh(x(1 − e^{−|x|})/(1 − e^{−1}))`,
+//!
+//! which cuts 10 % of τ at x ≈ 0.27, 50 % at x ≈ 0.69 and 76 % (tanh 1) at x = 1:
+//! α* is the slip at which the controller takes over. The force of a tyre peaks at
+//! a slip ratio κ_p, i.e. at `α ≈ κ_p·|ω|` while the wheel rolls at about the
+//! reference speed, so the default scales α* with the reference,
+//! `α* = max(κ*·|ω_ref|, α*_min)` (`engagement_ratio` κ* = 0.15: the peak slip of
+//! a pneumatic tyre is 0.13–0.17 on wet and dry asphalt and concrete, Burckhardt's
+//! friction curves as tabulated by Kiencke & Nielsen, *Automotive Control Systems*,
+//! 2005). Its floor `α*_min` (`engagement_floor` = 0) is the larger of
+//! * the wheel's speed resolution, one encoder count per sample `2π/(N·T)`: a slip
+//!   the sensor cannot resolve cannot be controlled, and
+//! * the slip at which the law's steepest slope, `MAX_SLOPE·η·|τ|_max/α*`
+//!   ([`MAX_SLOPE`]), uses half ([`MARGIN_SHARE`]) of the sampled loop's gain
+//!   margin ([`sampled_gain_margin`], next section): the floor never chatters.
+//!
+//! Setting `slip_inertia`, `decay_rate` and `epsilon` (all three > 0) gives the
+//! law as printed with those constants (Table 2's calibration,
+//! `python/traction/scenarios/table2.toml`); each one left at 0 is derived (Ĵ_s =
+//! the wheel's Ĵ, `a = 1/α*`, `ε = 3(1 − e^{−1})α*/Ĵ_s`).
+//!
+//! ## Peak seeking (`peak_seeking`)
+//! The speed filter's disturbance d̂ is the load on the wheel: the traction torque
+//! is `−Ĵ·d̂` (plus the wheel's friction). Its slope against α̂ is the slope of
+//! the force–slip curve at the operating point. With `peak_seeking` the
+//! engagement slip is `m·α*`, and `ln m` follows the sign of that slope:
+//!
+//! * α̂ and −d̂ are low-passed over 0.05 s (the encoder's sample-to-sample noise
+//!   removed), their means taken over `seek_window` T_s, and the slope is the
+//!   ratio of the exponentially weighted covariance and variance of the
+//!   deviations (same window);
+//! * the normalised slope `e = slope·α*/|mean load|` (the elasticity of the load
+//!   torque with respect to the slip) moves `ln m` by `seek_rate·dt·clamp(e, ±1)`:
+//!   at most `seek_rate` per second, and `m` stays in `[1/seek_range, seek_range]`;
+//! * the update is frozen unless the controller is engaged (the static ν cuts at
+//!   least 10 % of |τ|: the operating point is where the slip is limited) and the
+//!   slope is excited (the deviations of α̂ spread by at least 0.1·α*: natural
+//!   excitation — the loss of traction itself, the robot's motion, the surface;
+//!   no dither is injected, so peak seeking adds no command activity of its own),
+//!   and while d̂ is missing.
+//!
+//! It is an extremum-seeking update on closed-loop data: the correlation of slip
+//! and force includes the loop's own response to a changing load (a robot rocking on
+//! a tether), so the slope it sees is not the static curve's. The bounds on rate
+//! and range keep a wrong estimate from going far. docs/control.md has what it
+//! finds on the shipped surfaces.
+//!
 //! ## The neighbourhood (eq. 50–51)
-//! Outside `α_b = sqrt(Ĵ_s·|τ|·c(η)·ε / B)` (η ≥ 1; [`TractionController::neighbourhood_bound`],
+//! Outside `α_b = sqrt(Ĵ_s·ε·|τ|·c(η) / B)` (η ≥ 1; [`TractionController::neighbourhood_bound`],
 //! `c(η) = max_x x(1 − η tanh 3x)`, [`residual_constant`]) `V = α²/2` decreases on the
-//! model `α̇ = −(B/J)α + (1/J)(1 − g(α))φ`. The thesis's eq. 51, `(B̂/Ĵ)α² ≤ ε/4`, is
-//! this result with c replaced by 1/4, |τ| by 1 and Ĵ_s = Ĵ
+//! model `α̇ = −(B/J)α + (1/J)(1 − g(α))φ`, for any `a` (the bound uses `1 − g ≤ 1`)
+//! and so for the derived law with `Ĵ_s·ε = 3(1 − e^{−1})α*`. The thesis's eq. 51,
+//! `(B̂/Ĵ)α² ≤ ε/4`, is this result with c replaced by 1/4, |τ| by 1 and Ĵ_s = Ĵ
 //! ([`thesis_neighbourhood_bound`]). The derivation, and the η < 1 case, are in
 //! docs/control.md ("The neighbourhood of eq. 50–51").
 //!
@@ -50,17 +104,44 @@
 //! (held), and `|φ|` is at most the last applied `|φ|` with a valid slip, so
 //! losing the estimate never raises the torque.
 use super::actuator::Actuator;
-use crate::error::{check_positive, check_range, ConfigError};
+use crate::error::{check_range, ConfigError};
 use crate::flags;
-use crate::math::{clamp_sym, exp, fabs, sqrt, tanh, DtMemo};
+use crate::math::{clamp_sym, exp, fabs, ln, sqrt, tanh, DtMemo};
 use crate::wheel::Wheel;
 use crate::{Dt, Real};
 
+/// `3(1 − e^{−1})`: with `a = 1/α*` and `ε·Ĵ_s = ENGAGEMENT_LAYER·α*` the argument of
+/// eq. 49 is `3w/ε = x(1 − e^{−|x|})/(1 − e^{−1})`, `x = α/α*` (1 at `α = α*`).
+pub const ENGAGEMENT_LAYER: Real = 1.896_361_676_485_673;
+
+/// An upper bound of `max_x sech²(f(x))·f′(x)`, `f(x) = x(1 − e^{−|x|})/(1 − e^{−1})`
+/// (1.0333 at x ≈ 0.598): the derived law's steepest slope is
+/// `|dν/dα| ≤ MAX_SLOPE·η|τ|/α*`.
+pub const MAX_SLOPE: Real = 1.034;
+
+/// The share of the sampled loop's gain margin ([`sampled_gain_margin`]) that the
+/// derived floor of α* leaves to the law's steepest slope.
+pub const MARGIN_SHARE: Real = 0.5;
+
+/// Smallest engagement slip α* [rad/s] (a guard against dividing by zero).
+pub const MIN_ENGAGEMENT: Real = 1e-3;
+
+/// Peak seeking: time constant of the low-pass on α̂ and d̂ before the slope
+/// \[s\] (removes the encoder's sample-to-sample noise).
+pub const SEEK_FILTER: Real = 0.05;
+/// Peak seeking adapts only while the deviations of α̂ spread by at least this
+/// share of α* (excitation).
+pub const SEEK_EXCITATION: Real = 0.1;
+/// Peak seeking adapts only while the static ν cuts at least this share of |τ|
+/// (engaged).
+pub const SEEK_ENGAGED: Real = 0.1;
+
 /// Parameters of the slip-velocity traction controller.
 ///
-/// Defaults: Table 2, experiment 5 (ε = 5, η = 1, a = 0.2), the one the thesis
-/// shows in time (Fig. 28–29), with the slip scale Ĵ_s = 1 calibrated on it and a
-/// 0.1 s low-pass on ν (`python/traction/scenarios/table2.toml`).
+/// Defaults: the law scaled by the engagement slip α* = max(0.15·|ω_ref|, α*_min)
+/// (module docs), η = 1 (cancels the tracker), a 0.2 s low-pass on ν, no peak
+/// seeking. Table 2's calibration (ε = 5, a = 0.2, Ĵ_s = 1, 0.1 s) is set
+/// explicitly in `python/traction/scenarios/table2.toml`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 #[cfg_attr(
@@ -69,35 +150,61 @@ use crate::{Dt, Real};
     serde(default, deny_unknown_fields)
 )]
 pub struct SlipVelocityParams {
-    /// Slip-scaling inertia Ĵ_s of w = (α/Ĵ_s)(1 − g) [kg·m²], (0, 1000]: a tuning
-    /// scale, not necessarily the wheel's inertia; w depends on ε·Ĵ_s only, so Ĵ_s
-    /// sets the scale of ε. Default 1 (calibrated on Table 2's experiment 5,
-    /// `python/traction/scenarios/table2.toml`).
+    /// Slip-scaling inertia Ĵ_s of w = (α/Ĵ_s)(1 − g) (eq. 47) [kg·m²], [0, 1000]:
+    /// a tuning scale (w depends on ε·Ĵ_s only, so Ĵ_s sets the scale of ε);
+    /// 0 = the wheel's inertia Ĵ (`wheel.inertia`). Default 0 (Table 2: 1).
     pub slip_inertia: Real,
-    /// Decay rate a of g(α) = exp(−a|α|) (eq. 40) [s/rad], (0, 1000]. Table 2 prints
-    /// a = −0.2; g must stay in (0, 1] (eq. 39), so the sign is the exponent's and the
-    /// rate is entered positive. Default 0.2.
+    /// Decay rate a of g(α) = exp(−a|α|) (eq. 40) [s/rad], [0, 1000]; 0 = 1/α*. Table 2
+    /// prints a = −0.2; g must stay in (0, 1] (eq. 39), so the sign is the exponent's
+    /// and the rate is entered positive. Default 0 (Table 2: 0.2).
     pub decay_rate: Real,
     /// Boundary layer ε of tanh(3w/ε) (eq. 49), in the units of w [rad/(s·kg·m²)],
-    /// (0, 1e6]. Default 5 (Table 2, experiment 5).
+    /// [0, 1e6]; 0 = 3(1 − e^{−1})·α*/Ĵ_s (3w/ε = 1 at α = α* with a = 1/α*).
+    /// Default 0 (Table 2: 1–5).
     pub epsilon: Real,
     /// Relative robust gain η [-], [0, 100]: the correction saturates at η·|τ| (η = 1
     /// cancels the tracker's command at large slip, Sec. 4.3). Default 1.
     pub eta: Real,
     /// Time constant T_ν of the first-order low-pass on ν before φ = τ + ν \[s\],
     /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the sample
-    /// rate on a light wheel (module docs). Default 0.1.
+    /// rate on a light wheel (module docs). Default 0.2 (Table 2: 0.1).
     pub smoothing: Real,
+    /// Engagement slip ratio κ* [-], (0, 1]: the engagement slip is
+    /// α* = max(κ*·|ω_ref|, α*_min), the slip at which 3w/ε = 1 (76 % of τ cut) with
+    /// the derived a and ε. Default 0.15 (a tyre's peak slip ratio, module docs).
+    pub engagement_ratio: Real,
+    /// Floor α*_min of the engagement slip [rad/s], [0, 1000]; 0 = derived: the
+    /// larger of one encoder count per sample 2π/(N·T) and the slip at which the
+    /// law's steepest slope uses half the sampled loop's gain margin (module docs).
+    /// Default 0.
+    pub engagement_floor: Real,
+    /// Peak seeking: adapt the engagement slip so that the slope of the traction
+    /// force against the slip (d̂ against α̂) goes to zero (module docs). Default false.
+    pub peak_seeking: bool,
+    /// Peak seeking's largest rate of ln α* [1/s], (0, 100]. Default 0.3.
+    pub seek_rate: Real,
+    /// Peak seeking's window T_s: the mean and the slope of α̂ and d̂ are
+    /// exponentially weighted over T_s \[s\], [0.01, 100]. Default 1.
+    pub seek_window: Real,
+    /// Peak seeking's range [-], [1, 1000]: the engagement slip stays within
+    /// [1/range, range] × its value without peak seeking. Default 4.
+    pub seek_range: Real,
 }
 
 impl Default for SlipVelocityParams {
     fn default() -> Self {
         Self {
-            slip_inertia: 1.0,
-            decay_rate: 0.2,
-            epsilon: 5.0,
+            slip_inertia: 0.0,
+            decay_rate: 0.0,
+            epsilon: 0.0,
             eta: 1.0,
-            smoothing: 0.1,
+            smoothing: 0.2,
+            engagement_ratio: 0.15,
+            engagement_floor: 0.0,
+            peak_seeking: false,
+            seek_rate: 0.3,
+            seek_window: 1.0,
+            seek_range: 4.0,
         }
     }
 }
@@ -106,15 +213,28 @@ impl Default for SlipVelocityParams {
 pub const MAX_SMOOTHING: f64 = 10.0;
 
 impl SlipVelocityParams {
+    /// Table 2's calibration of the thesis's rig (experiment 5: ε = 5, η = 1,
+    /// a = 0.2, Ĵ_s = 1 kg·m², a 0.1 s low-pass; `python/traction/scenarios/table2.toml`).
+    pub fn table2() -> Self {
+        Self {
+            slip_inertia: 1.0,
+            decay_rate: 0.2,
+            epsilon: 5.0,
+            eta: 1.0,
+            smoothing: 0.1,
+            ..Self::default()
+        }
+    }
+
     /// Check every field's range.
     ///
     /// # Bad input
     /// A non-finite or out-of-range field is an error naming it (`slip_velocity.<field>`;
     /// in particular a negative `slip_velocity.decay_rate`, see the module docs).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        check_positive("slip_velocity.slip_inertia", self.slip_inertia, 1e3)?;
-        check_positive("slip_velocity.decay_rate", self.decay_rate, 1e3)?;
-        check_positive("slip_velocity.epsilon", self.epsilon, 1e6)?;
+        check_range("slip_velocity.slip_inertia", self.slip_inertia, 0.0, 1e3)?;
+        check_range("slip_velocity.decay_rate", self.decay_rate, 0.0, 1e3)?;
+        check_range("slip_velocity.epsilon", self.epsilon, 0.0, 1e6)?;
         check_range("slip_velocity.eta", self.eta, 0.0, 100.0)?;
         check_range(
             "slip_velocity.smoothing",
@@ -122,6 +242,26 @@ impl SlipVelocityParams {
             0.0,
             MAX_SMOOTHING,
         )?;
+        check_range(
+            "slip_velocity.engagement_ratio",
+            self.engagement_ratio,
+            f64::MIN_POSITIVE,
+            1.0,
+        )?;
+        check_range(
+            "slip_velocity.engagement_floor",
+            self.engagement_floor,
+            0.0,
+            1e3,
+        )?;
+        check_range(
+            "slip_velocity.seek_rate",
+            self.seek_rate,
+            f64::MIN_POSITIVE,
+            100.0,
+        )?;
+        check_range("slip_velocity.seek_window", self.seek_window, 0.01, 100.0)?;
+        check_range("slip_velocity.seek_range", self.seek_range, 1.0, 1e3)?;
         Ok(())
     }
 }
@@ -175,13 +315,67 @@ pub fn thesis_neighbourhood_bound(epsilon: Real, inertia: Real, damping: Real) -
     }
 }
 
+/// The largest slope `k = −dν/dα` [N·m per rad/s] at which the sampled slip loop with
+/// the low-pass on ν is still stable (Jury's test, docs/control.md "Sampled
+/// implementation"): `B(1 + p)/(1 − p)·(1 + c)/(1 − c)` with `p = exp(−B·T/J)`,
+/// `c = exp(−T/T_ν)` for the wheel's model (J, B) at its nominal sample period T
+/// (`smoothing` T_ν = 0: the first factor alone; B → 0: 2J/T).
+pub fn sampled_gain_margin(wheel: &Wheel, smoothing: Real) -> Real {
+    let (j, b, t) = (wheel.inertia(), wheel.damping(), wheel.sample_period());
+    let x = b * t / j;
+    let wheel_part = if x > 1e-6 {
+        let p = exp(-x);
+        b * (1.0 + p) / (1.0 - p)
+    } else {
+        2.0 * j / t
+    };
+    let lag = if smoothing > 0.0 {
+        let c = exp(-t / smoothing);
+        (1.0 + c) / (1.0 - c)
+    } else {
+        1.0
+    };
+    wheel_part * lag
+}
+
+/// The derived floor α*_min of the engagement slip [rad/s] (`engagement_floor` = 0):
+/// the larger of the wheel's speed resolution, one encoder count per sample
+/// `2π/(N·T)` (0 without an encoder), and the slip at which the derived law's
+/// steepest slope `MAX_SLOPE·η·K·u_max/α*` is [`MARGIN_SHARE`] of
+/// [`sampled_gain_margin`]; at least [`MIN_ENGAGEMENT`].
+pub fn derived_engagement_floor(p: &SlipVelocityParams, wheel: &Wheel) -> Real {
+    let resolution = match wheel.rad_per_count() {
+        Some(q) => q / wheel.sample_period(),
+        None => 0.0,
+    };
+    let torque_limit = wheel.torque_per_volt() * wheel.voltage_limit();
+    let margin = sampled_gain_margin(wheel, p.smoothing);
+    let stability = MAX_SLOPE * p.eta * torque_limit / (MARGIN_SHARE * margin);
+    let f = if resolution > stability {
+        resolution
+    } else {
+        stability
+    };
+    if f > MIN_ENGAGEMENT {
+        f
+    } else {
+        MIN_ENGAGEMENT
+    }
+}
+
 /// One sample of a traction controller's inputs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Input {
     /// Wheel slip velocity α = ω − v/r [rad/s] (eq. 38); NaN/inf = missing.
     pub alpha: Real,
     /// Tracker torque τ [N·m] (eq. 34), before this controller.
     pub tau: Real,
+    /// Reference wheel speed ω_ref [rad/s]: the scale of the engagement slip
+    /// (`α* = max(κ*·|ω_ref|, α*_min)`); NaN/inf = 0 (α* at its floor).
+    pub omega_ref: Real,
+    /// The speed filter's disturbance d̂ [rad/s²] (the traction torque is −Ĵ·d̂),
+    /// for peak seeking; NaN/inf = missing (peak seeking holds).
+    pub disturbance: Real,
 }
 
 /// Applied command and diagnostics.
@@ -201,10 +395,12 @@ pub struct Output {
     pub w: Real,
     /// Absolute robust gain η_abs = η·|τ| [N·m].
     pub eta_abs: Real,
+    /// Engagement slip α* of this sample, peak seeking's factor included [rad/s]
+    /// (the last one when τ is missing).
+    pub engagement: Real,
     /// Diagnostic flags ([`crate::flags`]).
     pub flags: u32,
 }
-
 /// What [`Smoother::apply`] commands.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Smoothed {
@@ -305,8 +501,22 @@ impl Smoother {
     }
 }
 
+/// Peak seeking's state (module docs): the low-passed α̂ and load, their means,
+/// variance and covariance, and the adaptation `ln m` of the engagement slip.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Seeker {
+    ln_m: Real,
+    alpha: Real,
+    load: Real,
+    mean_alpha: Real,
+    mean_load: Real,
+    var_alpha: Real,
+    cov: Real,
+    started: bool,
+}
+
 /// The slip-velocity traction controller: the last valid ν and w (the missing-slip
-/// hold) and the low-pass on ν ([`Smoother`]).
+/// hold), the low-pass on ν ([`Smoother`]) and peak seeking's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TractionController {
     p: SlipVelocityParams,
@@ -314,9 +524,20 @@ pub struct TractionController {
     /// c(max(η, 1)) of [`residual_constant`] (a golden-section search: computed
     /// once here, not at every [`Self::neighbourhood_bound`]).
     residual: Real,
+    /// Ĵ_s [kg·m²] (the wheel's Ĵ when `slip_inertia` = 0).
+    slip_inertia: Real,
+    /// α*_min [rad/s] (`engagement_floor`, or [`derived_engagement_floor`]).
+    floor: Real,
+    /// ln(`seek_range`).
+    ln_range: Real,
+    /// α* of the last step [rad/s].
+    engagement: Real,
     held_nu: Real,
     held_w: Real,
     smoother: Smoother,
+    seeker: Seeker,
+    /// exp(−dt/[`SEEK_FILTER`]) and exp(−dt/T_s), by step size.
+    seek_coeffs: DtMemo<(Real, Real)>,
 }
 
 impl TractionController {
@@ -327,13 +548,28 @@ impl TractionController {
     /// ([`Actuator::new`]).
     pub fn new(p: &SlipVelocityParams, wheel: &Wheel) -> Result<Self, ConfigError> {
         p.validate()?;
+        let floor = if p.engagement_floor > 0.0 {
+            p.engagement_floor
+        } else {
+            derived_engagement_floor(p, wheel)
+        };
         Ok(Self {
             p: *p,
             actuator: Actuator::new(wheel)?,
             residual: residual_constant(p.eta),
+            slip_inertia: if p.slip_inertia > 0.0 {
+                p.slip_inertia
+            } else {
+                wheel.inertia()
+            },
+            floor,
+            ln_range: ln(p.seek_range),
+            engagement: floor,
             held_nu: 0.0,
             held_w: 0.0,
             smoother: Smoother::new(p.smoothing)?,
+            seeker: Seeker::default(),
+            seek_coeffs: DtMemo::new((0.0, 0.0)),
         })
     }
 
@@ -347,20 +583,84 @@ impl TractionController {
         self.smoother.nu()
     }
 
+    /// The slip-scaling inertia Ĵ_s in use [kg·m²].
+    pub fn slip_inertia(&self) -> Real {
+        self.slip_inertia
+    }
+
+    /// The floor α*_min of the engagement slip [rad/s].
+    pub fn engagement_floor(&self) -> Real {
+        self.floor
+    }
+
+    /// The engagement slip α* of the last step [rad/s] (its floor before the first).
+    pub fn engagement(&self) -> Real {
+        self.engagement
+    }
+
+    /// Peak seeking's factor m on the engagement slip [-] (1 without peak seeking).
+    pub fn seek_factor(&self) -> Real {
+        exp(self.seeker.ln_m)
+    }
+
+    /// The engagement slip for the reference speed `omega_ref` [rad/s] with peak
+    /// seeking's current factor: `max(m·max(κ*·|ω_ref|, α*_min), α*_min)`
+    /// (NaN/inf `omega_ref`: 0).
+    pub fn engagement_at(&self, omega_ref: Real) -> Real {
+        let speed = if omega_ref.is_finite() {
+            fabs(omega_ref)
+        } else {
+            0.0
+        };
+        let raw = self.p.engagement_ratio * speed;
+        let base = if raw > self.floor { raw } else { self.floor };
+        let a = exp(self.seeker.ln_m) * base;
+        // Peak seeking may lower α* toward its floor, never below it (and an
+        // absurd reference does not overflow it).
+        if a > self.floor {
+            clamp_sym(a, Real::MAX)
+        } else {
+            self.floor
+        }
+    }
+
+    /// ε·Ĵ_s of eq. 49 at the engagement slip `engagement` [rad/s]: `epsilon·Ĵ_s`, or
+    /// 3(1 − e^{−1})·α* when `epsilon` = 0 [rad/s].
+    pub fn layer_at(&self, engagement: Real) -> Real {
+        if self.p.epsilon > 0.0 {
+            self.p.epsilon * self.slip_inertia
+        } else {
+            ENGAGEMENT_LAYER * engagement
+        }
+    }
+
     /// Radius [rad/s] of the slip neighbourhood outside which `V = α²/2` decreases
-    /// (module docs): `sqrt(Ĵ_s·|τ|·c(η)·ε / B)` for η ≥ 1, the positive root of
-    /// `Bα² = (1 − η)|τ||α| + η|τ|Ĵ_s c(1) ε` for η < 1.
+    /// (module docs), at the last step's engagement slip: see
+    /// [`Self::neighbourhood_bound_at`].
+    pub fn neighbourhood_bound(&self, tracker_torque: Real, damping: Real) -> Real {
+        self.neighbourhood_bound_at(tracker_torque, damping, self.engagement)
+    }
+
+    /// Radius [rad/s] of the slip neighbourhood outside which `V = α²/2` decreases
+    /// (module docs): `sqrt(Ĵ_s·ε·|τ|·c(η) / B)` for η ≥ 1, the positive root of
+    /// `Bα² = (1 − η)|τ||α| + η|τ|Ĵ_s·ε·c(1)` for η < 1, with `Ĵ_s·ε` at the
+    /// engagement slip `engagement` [rad/s] ([`Self::layer_at`]).
     ///
     /// `tracker_torque` [N·m]: bound on |τ| (e.g. the actuator's torque limit);
     /// `damping` [N·m·s/rad]: the α-model's damping B. Returns `inf` for
     /// `damping <= 0` or non-finite arguments; 0 when τ = 0.
-    pub fn neighbourhood_bound(&self, tracker_torque: Real, damping: Real) -> Real {
+    pub fn neighbourhood_bound_at(
+        &self,
+        tracker_torque: Real,
+        damping: Real,
+        engagement: Real,
+    ) -> Real {
         let tau = fabs(tracker_torque);
-        if !(damping > 0.0 && tau.is_finite() && damping.is_finite()) {
+        if !(damping > 0.0 && tau.is_finite() && damping.is_finite() && engagement.is_finite()) {
             return Real::INFINITY;
         }
         let p = &self.p;
-        let scale = p.slip_inertia * tau * p.epsilon;
+        let scale = self.layer_at(engagement) * tau;
         // `residual` = c(η) for η ≥ 1 and c(1) for η < 1 (residual_constant clamps).
         if p.eta >= 1.0 {
             sqrt(scale * self.residual / damping)
@@ -372,35 +672,52 @@ impl TractionController {
     }
 
     /// Combine the tracker torque with the traction correction for one sample:
-    /// ν of the static law (eq. 49), low-passed with `smoothing` T_ν, φ = τ + ν
-    /// (eq. 42).
+    /// the engagement slip α*, ν of the static law (eq. 49) with its scales, low-passed
+    /// with `smoothing` T_ν, φ = τ + ν (eq. 42), then peak seeking's update.
     ///
     /// # Bad input
     /// * non-finite `alpha`: [`flags::MISSING_SLIP`]; the static ν is the last valid
     ///   one (the low-pass keeps running towards it) and `|φ|` is at most the last
-    ///   valid `|φ|` (0 before the first): no torque increase.
+    ///   valid `|φ|` (0 before the first): no torque increase. Peak seeking holds.
     /// * non-finite `tau`: [`flags::MISSING_INPUT`]; zero torque, state unchanged.
+    /// * non-finite `omega_ref`: α* at its floor; non-finite `disturbance`: peak
+    ///   seeking holds.
     /// * φ beyond the actuator: clipped, [`flags::SATURATED`]. The torque and voltage
     ///   are always finite and within the limits.
     #[inline]
     pub fn step(&mut self, input: Input, dt: Dt) -> Output {
-        let p = &self.p;
         if !input.tau.is_finite() {
             return Output {
                 flags: flags::MISSING_INPUT,
+                engagement: self.engagement,
                 ..Output::default()
             };
         }
         let mut fl = 0;
         // η is relative to what the actuator can actually deliver.
         let tau = clamp_sym(input.tau, self.actuator.torque_limit());
+        let p = &self.p;
         let eta_abs = p.eta * fabs(tau);
+        let engagement = self.engagement_at(input.omega_ref);
         let (nu, w, valid) = if input.alpha.is_finite() {
+            let a = if p.decay_rate > 0.0 {
+                p.decay_rate
+            } else {
+                1.0 / engagement
+            };
             // Eq. 47 is evaluated as α(1 − g)/Ĵ_s: α/Ĵ_s first overflows to ±inf for
             // a tiny Ĵ_s, and inf·(1 − g) is NaN when g rounds to 1 (found by fuzzing).
-            let g = traction_mapping(p.decay_rate, input.alpha); // eq. 40
-            let w = input.alpha * (1.0 - g) / p.slip_inertia; // eq. 47
-            let nu = -eta_abs * tanh(3.0 * w / p.epsilon); // eq. 49
+            let g = traction_mapping(a, input.alpha); // eq. 40
+            let z = input.alpha * (1.0 - g);
+            let w = z / self.slip_inertia; // eq. 47
+            let arg = if p.epsilon > 0.0 {
+                3.0 * w / p.epsilon
+            } else {
+                // ε = 3(1 − e^{−1})α*/Ĵ_s: Ĵ_s cancels, 3w/ε = x(1 − g)/(1 − e^{−1})
+                // (w may overflow where z does not; z/α* is never NaN).
+                (z / engagement) * (3.0 / ENGAGEMENT_LAYER)
+            };
+            let nu = -eta_abs * tanh(arg); // eq. 49
             (nu, w, true)
         } else {
             fl |= flags::MISSING_SLIP;
@@ -414,7 +731,13 @@ impl TractionController {
         if valid {
             self.held_nu = nu;
             self.held_w = w;
+            if self.p.peak_seeking {
+                let engaged = eta_abs > 0.0 && fabs(nu) >= SEEK_ENGAGED * eta_abs;
+                // d̂ is the load's deceleration: the traction torque is −Ĵ·d̂.
+                self.seek(input.alpha, -input.disturbance, engagement, engaged, dt);
+            }
         }
+        self.engagement = engagement;
         Output {
             nu: out.nu,
             nu_static: nu,
@@ -423,11 +746,51 @@ impl TractionController {
             // Clipped here, not in the state: only this diagnostic reads it.
             w: clamp_sym(w, Real::MAX),
             eta_abs,
+            engagement,
             flags: fl,
         }
     }
-}
 
+    /// One step of peak seeking (module docs) on a valid slip `alpha` [rad/s] and
+    /// load `load` = −d̂ [rad/s²] at the engagement slip `engagement` [rad/s].
+    fn seek(&mut self, alpha: Real, load: Real, engagement: Real, engaged: bool, dt: Dt) {
+        if !load.is_finite() {
+            return;
+        }
+        let window = self.p.seek_window;
+        let (cf, cs) = self.seek_coeffs.get(dt.get(), |t| {
+            (exp(-t / SEEK_FILTER), exp(-t / window))
+        });
+        let s = &mut self.seeker;
+        if !s.started {
+            (s.alpha, s.load, s.mean_alpha, s.mean_load) = (alpha, load, alpha, load);
+            s.started = true;
+        }
+        s.alpha = cf * s.alpha + (1.0 - cf) * alpha;
+        s.load = cf * s.load + (1.0 - cf) * load;
+        s.mean_alpha = cs * s.mean_alpha + (1.0 - cs) * s.alpha;
+        s.mean_load = cs * s.mean_load + (1.0 - cs) * s.load;
+        let (da, dl) = (s.alpha - s.mean_alpha, s.load - s.mean_load);
+        s.var_alpha = cs * s.var_alpha + (1.0 - cs) * da * da;
+        s.cov = cs * s.cov + (1.0 - cs) * da * dl;
+        if !crate::math::all_finite([s.var_alpha, s.cov, s.mean_alpha, s.mean_load]) {
+            // An absurd sample overflowed the statistics: start them again (ln m kept).
+            *s = Seeker {
+                ln_m: s.ln_m,
+                ..Seeker::default()
+            };
+            return;
+        }
+        let spread = SEEK_EXCITATION * engagement;
+        let level = fabs(s.mean_load);
+        if engaged && s.var_alpha > spread * spread && level > 0.0 {
+            // The elasticity of the load torque with respect to the slip at α*.
+            let e = s.cov / s.var_alpha * engagement / level;
+            let step = self.p.seek_rate * dt.get() * clamp_sym(e, 1.0);
+            s.ln_m = clamp_sym(s.ln_m + step, self.ln_range);
+        }
+    }
+}
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -435,10 +798,11 @@ mod tests {
     use proptest::prelude::*;
 
     use crate::control::actuator::Actuator;
+    use crate::math::PI;
     use crate::wheel::WheelParams;
 
-    /// The thesis's wheel (the defaults): J = 1e-3 kg·m², B = 0.0406 N·m·s/rad,
-    /// K = 0.117 N·m/V, 12 V.
+    /// The thesis's wheel (the wheel's defaults): J = 1e-3 kg·m², B = 0.0406 N·m·s/rad,
+    /// K = 0.117 N·m/V, 12 V, 4096 counts, 100 Hz.
     fn rig() -> Wheel {
         Wheel::new(&WheelParams::default()).unwrap()
     }
@@ -459,8 +823,18 @@ mod tests {
         Dt::new(x).unwrap()
     }
 
+    /// Table 2's explicit calibration (the law as printed with its constants).
     fn base() -> SlipVelocityParams {
-        SlipVelocityParams::default()
+        SlipVelocityParams::table2()
+    }
+
+    /// An input with only the slip and the tracker torque (ω_ref = 0, d̂ = 0).
+    fn inp(alpha: Real, tau: Real) -> Input {
+        Input {
+            alpha,
+            tau,
+            ..Input::default()
+        }
     }
 
     #[test]
@@ -527,7 +901,7 @@ mod tests {
         let mut edge: Real = 0.0;
         for i in 1..2000 {
             let alpha = bound * i as Real / 2000.0;
-            let out = c.step(Input { alpha, tau }, dt(0.01));
+            let out = c.step(inp(alpha, tau), dt(0.01));
             let g = traction_mapping(p.decay_rate, alpha);
             let v_dot = alpha * (-b * alpha + (1.0 - g) * out.torque) / j;
             if v_dot > 0.0 {
@@ -541,19 +915,13 @@ mod tests {
     fn cancels_the_tracker_at_large_slip() {
         let mut c = controller(base());
         let out = c.step(
-            Input {
-                alpha: 20.0,
-                tau: 1.0,
-            },
+            inp(20.0, 1.0),
             dt(0.01),
         );
         assert!(fabs(out.torque) < 1e-3, "η = 1 cancels: φ = {}", out.torque);
         let mut c = controller(SlipVelocityParams { eta: 1.2, ..base() });
         let out = c.step(
-            Input {
-                alpha: 20.0,
-                tau: 1.0,
-            },
+            inp(20.0, 1.0),
             dt(0.01),
         );
         assert!(
@@ -563,19 +931,13 @@ mod tests {
         );
         // While gripping (small α) the tracker passes almost unchanged.
         let out = c.step(
-            Input {
-                alpha: 0.05,
-                tau: 1.0,
-            },
+            inp(0.05, 1.0),
             dt(0.01),
         );
         assert!(fabs(out.nu) < 0.01, "ν = {} (< 1 % of τ)", out.nu);
         // Negative slip (wheel slower than the ground): ν pushes the other way.
         let out = c.step(
-            Input {
-                alpha: -20.0,
-                tau: 1.0,
-            },
+            inp(-20.0, 1.0),
             dt(0.01),
         );
         assert!(out.nu > 1.1);
@@ -586,19 +948,13 @@ mod tests {
         let mut c = controller(base());
         // Before any valid slip the hold is at zero torque.
         let out = c.step(
-            Input {
-                alpha: Real::NAN,
-                tau: 1.0,
-            },
+            inp(Real::NAN, 1.0),
             dt(0.01),
         );
         assert_eq!(out.torque, 0.0);
         assert_ne!(out.flags & flags::MISSING_SLIP, 0);
         let last = c.step(
-            Input {
-                alpha: 3.0,
-                tau: 0.8,
-            },
+            inp(3.0, 0.8),
             dt(0.01),
         );
         assert!(last.nu < 0.0 && last.torque > 0.0);
@@ -608,7 +964,7 @@ mod tests {
             (Real::NEG_INFINITY, -1.8),
             (Real::NAN, 0.2),
         ] {
-            let out = c.step(Input { alpha, tau }, dt(0.01));
+            let out = c.step(inp(alpha, tau), dt(0.01));
             assert_ne!(out.flags & flags::MISSING_SLIP, 0);
             assert!(
                 fabs(out.torque) <= fabs(last.torque),
@@ -621,10 +977,7 @@ mod tests {
         }
         // A missing tracker torque: coast.
         let out = c.step(
-            Input {
-                alpha: 1.0,
-                tau: Real::NAN,
-            },
+            inp(1.0, Real::NAN),
             dt(0.01),
         );
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
@@ -689,7 +1042,7 @@ mod tests {
     /// Rounding tolerance of a few operations (f64 / f32).
     const TOL: Real = if cfg!(feature = "f32") { 1e-5 } else { 1e-9 };
 
-    /// Table 2, experiment 5 as in python/traction/scenarios/table2.toml (the defaults), with the
+    /// Table 2, experiment 5 as in python/traction/scenarios/table2.toml, with the
     /// low-pass `smoothing`.
     fn table2(smoothing: Real) -> TractionController {
         TractionController::new(
@@ -711,7 +1064,7 @@ mod tests {
         let (tau, mut alpha) = (1.0, 0.0);
         let mut out = std::vec::Vec::new();
         for _ in 0..steps {
-            let phi = c.step(Input { alpha, tau }, dt(DT)).torque;
+            let phi = c.step(inp(alpha, tau), dt(DT)).torque;
             let load = 0.3 * tanh(alpha / 0.05);
             alpha = p * alpha + (1.0 - p) * (phi - load) / B;
             out.push(alpha);
@@ -813,10 +1166,7 @@ mod tests {
     #[test]
     fn smoothing_is_a_first_order_lag_of_the_static_law() {
         let mut c = table2(0.1);
-        let x = Input {
-            alpha: 4.0,
-            tau: 1.0,
-        };
+        let x = inp(4.0, 1.0);
         let nu_static = table2(0.0).step(x, dt(DT)).nu;
         let coef = exp(-DT / 0.1);
         for n in 1..=30 {
@@ -846,10 +1196,7 @@ mod tests {
         let mut c = table2(0.1);
         // Before any valid slip |φ| is held at 0.
         let out = c.step(
-            Input {
-                alpha: Real::NAN,
-                tau: 1.0,
-            },
+            inp(Real::NAN, 1.0),
             dt(DT),
         );
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
@@ -857,10 +1204,7 @@ mod tests {
         let mut last = Output::default();
         for _ in 0..50 {
             last = c.step(
-                Input {
-                    alpha: 3.0,
-                    tau: 0.8,
-                },
+                inp(3.0, 0.8),
                 dt(DT),
             );
         }
@@ -878,7 +1222,7 @@ mod tests {
         .take(100)
         .enumerate()
         {
-            let out = c.step(Input { alpha, tau }, dt(DT));
+            let out = c.step(inp(alpha, tau), dt(DT));
             assert_ne!(out.flags & flags::MISSING_SLIP, 0);
             assert!(
                 fabs(out.torque) <= fabs(last.torque),
@@ -894,10 +1238,7 @@ mod tests {
         }
         // Valid again: the hold is released.
         let out = c.step(
-            Input {
-                alpha: 0.0,
-                tau: 1.2,
-            },
+            inp(0.0, 1.2),
             dt(DT),
         );
         assert_eq!(out.flags & flags::MISSING_SLIP, 0);
@@ -909,19 +1250,13 @@ mod tests {
         let mut c = table2(0.1);
         for _ in 0..10 {
             c.step(
-                Input {
-                    alpha: 2.0,
-                    tau: 0.5,
-                },
+                inp(2.0, 0.5),
                 dt(DT),
             );
         }
         let held = c;
         let out = c.step(
-            Input {
-                alpha: 5.0,
-                tau: Real::NAN,
-            },
+            inp(5.0, Real::NAN),
             dt(DT),
         );
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
@@ -934,10 +1269,7 @@ mod tests {
         // A negative slip with a positive τ: the static ν adds to τ; φ = τ + ν_f is
         // clipped only once ν_f has grown.
         let mut c = table2(0.1);
-        let x = Input {
-            alpha: -20.0,
-            tau: 1.0,
-        };
+        let x = inp(-20.0, 1.0);
         let first = c.step(x, dt(DT));
         assert!(1.0 + first.nu_static > 1.404, "the static φ would saturate");
         assert_eq!(first.flags & flags::SATURATED, 0, "φ = {}", first.torque);
@@ -947,6 +1279,292 @@ mod tests {
         }
         assert_ne!(later.flags & flags::SATURATED, 0);
         assert!(fabs(later.torque - 1.404) < TOL);
+    }
+
+    /// Robot 2's wheel (python/traction/scenarios/robot2/pull.toml): J = 4e-3 kg·m²,
+    /// B = 0.354 N·m·s/rad, K = 0.185 N·m/V, 24 V, 3168 counts, 200 Hz.
+    fn robot2() -> Wheel {
+        Wheel::new(&WheelParams {
+            radius: 0.075,
+            inertia: 4.0e-3,
+            damping: 0.005 + 0.185 * 1.887,
+            torque_per_volt: 0.185,
+            voltage_limit: 24.0,
+            counts_per_rev: 3168.0,
+            sample_period: 0.005,
+        })
+        .unwrap()
+    }
+
+    /// ν/(η|τ|) of the dimensionless law at x = α/α* (module docs), computed here
+    /// from its formula.
+    fn dimensionless(x: Real) -> Real {
+        let k = 1.0 - exp(-1.0);
+        -tanh(x * (1.0 - exp(-fabs(x))) / k)
+    }
+
+    #[test]
+    fn derived_law_is_dimensionless_in_the_engagement_slip() {
+        for wheel in [rig(), robot2()] {
+            for (omega_ref, tau) in [(6.0, 1.0), (-3.0, 0.4), (20.0, 1.3)] {
+                // The static law (no low-pass) and a floor below α*: the shape alone.
+                let p = SlipVelocityParams {
+                    smoothing: 0.0,
+                    engagement_floor: 0.01,
+                    ..SlipVelocityParams::default()
+                };
+                let mut c = TractionController::new(&p, &wheel).unwrap();
+                let astar = 0.15 * fabs(omega_ref);
+                assert!(astar > c.engagement_floor());
+                for x in [-3.0, -1.0, -0.3, 0.0, 0.2, 0.69, 1.0, 2.5, 10.0] {
+                    let out = c.step(
+                        Input {
+                            alpha: x * astar,
+                            tau,
+                            omega_ref,
+                            ..Input::default()
+                        },
+                        dt(0.01),
+                    );
+                    assert!(fabs(out.engagement - astar) < 1e3 * TOL * astar);
+                    let want = fabs(tau) * dimensionless(x);
+                    assert!(
+                        fabs(out.nu - want) < 1e3 * TOL,
+                        "x = {x}: ν = {} vs {want}",
+                        out.nu
+                    );
+                }
+                // At α = α*, 3w/ε = 1: tanh(1) = 76 % of τ cut.
+                let out = c.step(
+                    Input {
+                        alpha: astar,
+                        tau,
+                        omega_ref,
+                        ..Input::default()
+                    },
+                    dt(0.01),
+                );
+                assert!(fabs(out.nu / fabs(tau) + tanh(1.0)) < 1e3 * TOL);
+                // Ĵ_s only rescales w: the same ν for any slip_inertia.
+                let mut other = TractionController::new(
+                    &SlipVelocityParams {
+                        slip_inertia: 7.5,
+                        ..p
+                    },
+                    &wheel,
+                )
+                .unwrap();
+                let o2 = other.step(
+                    Input {
+                        alpha: 0.7 * astar,
+                        tau,
+                        omega_ref,
+                        ..Input::default()
+                    },
+                    dt(0.01),
+                );
+                assert!(fabs(o2.nu - fabs(tau) * dimensionless(0.7)) < 1e3 * TOL);
+            }
+        }
+    }
+
+    #[test]
+    fn engagement_slip_scales_with_the_reference_above_its_floor() {
+        let c = TractionController::new(&SlipVelocityParams::default(), &robot2()).unwrap();
+        let floor = c.engagement_floor();
+        for (w, want) in [
+            (0.0, floor),
+            (Real::NAN, floor),
+            (Real::INFINITY, floor),
+            (1.0, floor),
+            (10.0, 1.5),
+            (-10.0, 1.5),
+        ] {
+            assert!(fabs(c.engagement_at(w) - want) < TOL, "ω_ref = {w}");
+        }
+        // An explicit floor replaces the derived one.
+        let fixed = TractionController::new(
+            &SlipVelocityParams {
+                engagement_floor: 0.05,
+                ..SlipVelocityParams::default()
+            },
+            &robot2(),
+        )
+        .unwrap();
+        assert_eq!(fixed.engagement_floor(), 0.05);
+        assert!(fabs(fixed.engagement_at(1.0) - 0.15) < TOL);
+    }
+
+    #[test]
+    fn derived_floor_is_the_encoder_resolution_or_the_sampled_margin() {
+        // The thesis's wheel at 100 Hz, η = 1, 0.2 s: one count per sample is
+        // 2π/(4096·0.01) = 0.153 rad/s; the margin B(1 + p)/(1 − p)·(1 + c)/(1 − c)
+        // = 0.2027·40.0, so the stability floor 1.034·1.404/(0.5·8.11) = 0.358 rad/s.
+        let p = SlipVelocityParams::default();
+        let m = sampled_gain_margin(&rig(), p.smoothing);
+        assert!(fabs(m - 0.2027 * 40.0) < 0.01, "margin {m}");
+        let f = derived_engagement_floor(&p, &rig());
+        assert!(fabs(f - MAX_SLOPE * 1.404 / (0.5 * m)) < 1e3 * TOL && f > 0.153);
+        // Robot 2 at 200 Hz: the encoder's 0.397 rad/s dominates.
+        let f2 = derived_engagement_floor(&p, &robot2());
+        assert!(fabs(f2 - 2.0 * PI / (3168.0 * 0.005)) < 1e3 * TOL, "{f2}");
+        // Without the low-pass the stability floor is 40× larger; η scales it.
+        let printed = SlipVelocityParams {
+            smoothing: 0.0,
+            ..p
+        };
+        assert!(derived_engagement_floor(&printed, &rig()) > 5.0);
+        let half = SlipVelocityParams { eta: 0.5, ..p };
+        assert!(derived_engagement_floor(&half, &rig()) < f);
+        // No encoder, no motor torque to speak of: the guard.
+        let weak = Wheel::new(&WheelParams {
+            counts_per_rev: 0.0,
+            torque_per_volt: 1e-9,
+            ..WheelParams::default()
+        })
+        .unwrap();
+        assert_eq!(derived_engagement_floor(&p, &weak), MIN_ENGAGEMENT);
+    }
+
+    #[test]
+    fn max_slope_bounds_the_dimensionless_law() {
+        // sech²(f(x))·f′(x) by brute force: its maximum is just below MAX_SLOPE.
+        let k = 1.0 - exp(-1.0);
+        let mut best: Real = 0.0;
+        for i in 0..60_000 {
+            let x = i as Real * 1e-4;
+            let f = x * (1.0 - exp(-x)) / k;
+            let fp = ((1.0 - exp(-x)) + x * exp(-x)) / k;
+            let s = 1.0 - tanh(f) * tanh(f);
+            best = best.max(s * fp);
+        }
+        assert!(best < MAX_SLOPE && best > MAX_SLOPE - 2e-3, "{best}");
+        assert!(fabs(ENGAGEMENT_LAYER - 3.0 * k) < 1e3 * TOL);
+    }
+
+    /// The wheel of [`spinning_wheel`] at the tracker's full torque against a steady
+    /// 0.9 N·m, the derived law at the engagement floor `floor` (ω_ref = 0): the
+    /// range of α over the last 100 samples.
+    fn at_the_floor(floor: Real) -> (Real, Real) {
+        let p = SlipVelocityParams {
+            engagement_floor: floor,
+            ..SlipVelocityParams::default()
+        };
+        let mut c = TractionController::new(&p, &rig()).unwrap();
+        let tau = Actuator::new(&rig()).unwrap().torque_limit();
+        let pole = exp(-B * DT / J);
+        let mut alpha: Real = 0.0;
+        let (mut lo, mut hi) = (Real::MAX, Real::MIN);
+        for k in 0..3000 {
+            let phi = c.step(inp(alpha, tau), dt(DT)).torque;
+            // A steady pull that puts the equilibrium near the law's steepest slope
+            // (x ≈ 0.55).
+            let load = 0.9;
+            alpha = pole * alpha + (1.0 - pole) * (phi - load) / B;
+            if k >= 2900 {
+                lo = lo.min(alpha);
+                hi = hi.max(alpha);
+            }
+        }
+        (lo, hi)
+    }
+
+    #[test]
+    fn the_derived_floor_does_not_chatter_and_a_lower_one_does() {
+        let floor = derived_engagement_floor(&SlipVelocityParams::default(), &rig());
+        let (lo, hi) = at_the_floor(floor);
+        assert!(hi - lo < 1e-4 && lo > 0.0, "derived floor: α in [{lo}, {hi}]");
+        let (lo, hi) = at_the_floor(floor / 4.0);
+        assert!(hi - lo > 0.05, "a quarter of it: α in [{lo}, {hi}]");
+    }
+
+    /// Peak seeking on a synthetic load: α̂ = α0 + 0.4·α*·sin(2πt/2 s) (excited) and
+    /// the load −d̂ = `load(α)`, ω_ref = 10 rad/s at full torque (engaged). Returns
+    /// the factor m after `seconds`, and the largest change of ln m in one step.
+    fn seek_on(load: impl Fn(Real) -> Real, seconds: Real, p: SlipVelocityParams) -> (Real, Real) {
+        let mut c = TractionController::new(&p, &robot2()).unwrap();
+        let tau = 4.0;
+        let mut last = 0.0;
+        let mut largest: Real = 0.0;
+        let n = (seconds / 0.005) as usize;
+        for k in 0..n {
+            let t = k as Real * 0.005;
+            let astar = c.engagement_at(10.0);
+            let alpha = 1.2 * astar + 0.4 * astar * crate::math::sin(2.0 * PI * t / 2.0);
+            c.step(
+                Input {
+                    alpha,
+                    tau,
+                    omega_ref: 10.0,
+                    disturbance: -load(alpha),
+                },
+                dt(0.005),
+            );
+            let l = ln(c.seek_factor());
+            largest = largest.max(fabs(l - last));
+            last = l;
+        }
+        (c.seek_factor(), largest)
+    }
+
+    fn seeking() -> SlipVelocityParams {
+        SlipVelocityParams {
+            peak_seeking: true,
+            ..SlipVelocityParams::default()
+        }
+    }
+
+    #[test]
+    fn peak_seeking_follows_the_slope_within_its_rate_and_range() {
+        let p = seeking();
+        // Rising curve (the force still grows with slip): α* goes up, at most
+        // seek_rate per second, and stops at the range.
+        let (m, step) = seek_on(|a| 500.0 + 200.0 * a, 4.0, p);
+        assert!(m > 1.5, "rising: m = {m}");
+        assert!(step <= p.seek_rate * 0.005 * (1.0 + 1e-9), "step {step}");
+        let (m, _) = seek_on(|a| 500.0 + 200.0 * a, 60.0, p);
+        assert!(fabs(m - p.seek_range) < 1e-6, "range: m = {m}");
+        // Falling curve (beyond the peak): α* goes down, to the floor at most.
+        let (m, _) = seek_on(|a| 900.0 - 300.0 * a, 4.0, p);
+        assert!(m < 0.8, "falling: m = {m}");
+        // A flat curve leaves it where it is.
+        let (m, _) = seek_on(|_| 700.0, 10.0, p);
+        assert!(fabs(m - 1.0) < 1e-9, "flat: m = {m}");
+        // Off: never adapts.
+        let (m, _) = seek_on(|a| 500.0 + 200.0 * a, 10.0, SlipVelocityParams::default());
+        assert_eq!(m, 1.0);
+    }
+
+    #[test]
+    fn peak_seeking_freezes_without_excitation_engagement_or_disturbance() {
+        let p = seeking();
+        let run = |alpha_of: &dyn Fn(Real, Real) -> Real, tau: Real, d: Real| {
+            let mut c = TractionController::new(&p, &robot2()).unwrap();
+            for k in 0..2000 {
+                let t = k as Real * 0.005;
+                let astar = c.engagement_at(10.0);
+                c.step(
+                    Input {
+                        alpha: alpha_of(t, astar),
+                        tau,
+                        omega_ref: 10.0,
+                        disturbance: d,
+                    },
+                    dt(0.005),
+                );
+            }
+            c.seek_factor()
+        };
+        // A steady slip (not excited), however large the slope would be.
+        assert_eq!(run(&|_, a| 1.2 * a, 4.0, -700.0), 1.0);
+        // Excited, but at a slip where the law barely acts (not engaged).
+        let tiny = |t: Real, a: Real| 0.05 * a * (1.0 + crate::math::sin(2.0 * PI * t));
+        assert_eq!(run(&tiny, 4.0, -700.0), 1.0);
+        // Excited and engaged, but without a disturbance estimate.
+        let wavy = |t: Real, a: Real| a * (1.2 + 0.4 * crate::math::sin(PI * t));
+        assert_eq!(run(&wavy, 4.0, Real::NAN), 1.0);
+        // A missing slip holds it too.
+        assert_eq!(run(&|_, _| Real::NAN, 4.0, -700.0), 1.0);
     }
 
     fn finite() -> impl Strategy<Value = Real> {
@@ -974,24 +1592,39 @@ mod tests {
             epsilon in 0.2f64..10.0, slip_inertia in 0.01f64..1.0,
             decay in prop_oneof![0.05f64..5.0, 5.0f64..500.0],
             b in 0.01f64..1.0, j in 0.005f64..0.5,
+            derived in any::<bool>(), ratio in 0.01f64..1.0, omega_ref in -30.0f64..30.0,
         ) {
-            let p = SlipVelocityParams {
-                slip_inertia: slip_inertia as Real,
-                decay_rate: decay as Real,
-                epsilon: epsilon as Real,
-                eta: eta as Real,
-                ..base()
+            // Table 2's explicit constants, or the law derived from α* (any κ*, ω_ref).
+            let p = if derived {
+                SlipVelocityParams {
+                    eta: eta as Real,
+                    engagement_ratio: ratio as Real,
+                    ..SlipVelocityParams::default()
+                }
+            } else {
+                SlipVelocityParams {
+                    slip_inertia: slip_inertia as Real,
+                    decay_rate: decay as Real,
+                    epsilon: epsilon as Real,
+                    eta: eta as Real,
+                    ..base()
+                }
             };
             let mut c = controller(p);
             let (b, j) = (b as Real, j as Real);
+            let omega_ref = omega_ref as Real;
             let tau = tau_frac as Real * Actuator::new(&rig()).unwrap().torque_limit();
-            let bound = c.neighbourhood_bound(tau, b);
+            let engagement = c.engagement_at(omega_ref);
+            let bound = c.neighbourhood_bound_at(tau, b, engagement);
             let mut alpha = out_by as Real * bound + 1e-6;
             if negative {
                 alpha = -alpha;
             }
-            let out = c.step(Input { alpha, tau }, dt(0.01));
-            let g = traction_mapping(p.decay_rate, alpha);
+            let out = c.step(Input { alpha, tau, omega_ref, ..Input::default() }, dt(0.01));
+            prop_assert_eq!(out.engagement, engagement);
+            prop_assert_eq!(c.neighbourhood_bound(tau, b), bound);
+            let a = if derived { 1.0 / engagement } else { p.decay_rate };
+            let g = traction_mapping(a, alpha);
             let alpha_dot = (-b * alpha + (1.0 - g) * out.torque) / j;
             prop_assert!(alpha * alpha_dot < 0.0,
                 "α = {alpha}, bound = {bound}, φ = {}, V̇ = {}", out.torque, alpha * alpha_dot);
@@ -1005,7 +1638,7 @@ mod tests {
             let mut c = controller(p);
             let a = Actuator::new(&rig()).unwrap();
             for _ in 0..2 {
-                let out = c.step(Input { alpha, tau }, dt(0.01));
+                let out = c.step(inp(alpha, tau), dt(0.01));
                 prop_assert!(out.torque.is_finite() && out.voltage.is_finite());
                 prop_assert!(fabs(out.voltage) <= a.voltage_limit());
                 prop_assert!(fabs(out.torque) <= a.torque_limit());
@@ -1021,20 +1654,36 @@ mod tests {
         fn smoothed_output_finite_within_limit(
             smoothing in prop_oneof![Just(0.0f64), 1e-6f64..10.0],
             eta in 0.0f64..100.0,
+            derived in any::<bool>(), seek in any::<bool>(),
+            window in 0.02f64..100.0, rate in 1e-6f64..100.0,
             steps in proptest::collection::vec(
                 (prop_oneof![4 => finite(), 1 => Just(Real::NAN), 1 => Just(Real::INFINITY)],
                  finite(),
-                 prop_oneof![6 => Just(0.01f64), 2 => 1e-6f64..1.0, 1 => Just(0.0), 1 => Just(f64::NAN)]),
+                 prop_oneof![6 => Just(0.01f64), 2 => 1e-6f64..1.0, 1 => Just(0.0), 1 => Just(f64::NAN)],
+                 prop_oneof![4 => finite(), 1 => Just(Real::NAN)],
+                 prop_oneof![4 => finite(), 1 => Just(Real::NAN), 1 => Just(Real::NEG_INFINITY)]),
                 1..60),
         ) {
-            let p = SlipVelocityParams { eta: eta as Real, smoothing: smoothing as Real, ..base() };
+            // Table 2's constants or the derived law; peak seeking on or off.
+            let start = if derived { SlipVelocityParams::default() } else { base() };
+            let p = SlipVelocityParams {
+                eta: eta as Real,
+                smoothing: smoothing as Real,
+                peak_seeking: seek,
+                seek_window: window as Real,
+                seek_rate: rate as Real,
+                ..start
+            };
             let mut c = TractionController::new(&p, &rig()).unwrap();
             let a = Actuator::new(&rig()).unwrap();
             let limit = a.torque_limit();
             let (mut tau_max, mut last_valid): (Real, Real) = (0.0, 0.0);
-            for (alpha, tau, dt_s) in steps {
+            for (alpha, tau, dt_s, omega_ref, disturbance) in steps {
                 let Some(dt) = Dt::new(dt_s as Real) else { continue };
-                let out = c.step(Input { alpha, tau }, dt);
+                let out = c.step(Input { alpha, tau, omega_ref, disturbance }, dt);
+                prop_assert!(out.engagement.is_finite() && out.engagement >= c.engagement_floor());
+                prop_assert!(c.seek_factor() <= p.seek_range * (1.0 + 1e-9));
+                prop_assert!(c.seek_factor() >= (1.0 - 1e-9) / p.seek_range);
                 prop_assert!(out.torque.is_finite() && out.voltage.is_finite());
                 prop_assert!(fabs(out.voltage) <= a.voltage_limit());
                 prop_assert!(fabs(out.torque) <= limit);

@@ -228,6 +228,15 @@ impl Pipeline {
         self.cfg.max_dt
     }
 
+    /// The slip-velocity traction controller's engagement slip α* of the last step
+    /// [rad/s] (peak seeking's factor included; NaN without that controller).
+    pub fn traction_engagement(&self) -> Real {
+        match &self.traction {
+            Traction::SlipVelocity(c) => c.engagement(),
+            _ => Real::NAN,
+        }
+    }
+
     /// The detector said grip at the last step.
     pub fn grips(&self) -> bool {
         self.grip
@@ -313,7 +322,7 @@ impl Pipeline {
         // 7. Tracker: τ.
         let t = self.track(speed.theta, slip.omega, &r, dt);
         // 8. Traction controller: φ = τ + ν (eq. 42) and the voltage.
-        let (nu, torque, voltage, w_diag, c_flags) = self.correct(&slip, v, &t, dt);
+        let (nu, torque, voltage, w_diag, c_flags) = self.correct(&slip, v, &t, &r, dt);
         // 9. Final guard: the voltage is finite and within the limit whatever the
         //    blocks did (a NaN maps to 0).
         let voltage = clamp_sym(voltage, self.wheel.voltage_limit());
@@ -447,6 +456,7 @@ impl Pipeline {
         slip: &SlipEstimate,
         v: Real,
         t: &TrackerStage,
+        r: &Reference,
         dt: Dt,
     ) -> (Real, Real, Real, Real, u32) {
         match &mut self.traction {
@@ -455,6 +465,8 @@ impl Pipeline {
                     traction::Input {
                         alpha: slip.alpha,
                         tau: t.tau,
+                        omega_ref: r.omega,
+                        disturbance: slip.disturbance,
                     },
                     dt,
                 );

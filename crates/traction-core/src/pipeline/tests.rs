@@ -3,6 +3,7 @@
 #![allow(clippy::field_reassign_with_default)]
 extern crate std;
 use super::*;
+use crate::control::traction::SlipVelocityParams;
 use crate::detect::TractionState;
 use crate::flags::*;
 use crate::math::{fabs, floor};
@@ -137,30 +138,43 @@ fn chatter(outs: &[PipelineOutput]) -> Real {
 }
 
 #[test]
-fn defaults_are_table2_and_handle_a_loss_without_chatter() {
+fn defaults_scale_from_the_wheel_and_handle_a_loss_without_chatter() {
     let d = PipelineConfig::default();
-    assert_eq!(
-        (d.slip_velocity.slip_inertia, d.slip_velocity.smoothing),
-        (1.0, 0.1)
-    );
+    let sv = d.slip_velocity;
+    // Derived from the robot: Ĵ_s = the wheel's, a and ε from α* = 0.15·|ω_ref|.
+    assert_eq!((sv.slip_inertia, sv.decay_rate, sv.epsilon), (0.0, 0.0, 0.0));
+    assert_eq!((sv.engagement_ratio, sv.smoothing), (0.15, 0.2));
     // Grip lost at 2 s: over the last 2 s of a 6 s run the default controller
-    // holds the slip steady; the law as printed (no low-pass, the former
-    // Ĵ_s = 0.1) chatters at half the sample rate.
+    // holds the slip steady near α* = 0.15·5 = 0.75 rad/s (without it the wheel
+    // spins up to the reference, 5 rad/s); the law as printed (no low-pass,
+    // Table 2's constants with Ĵ_s = 0.1) chatters at half the sample rate.
     let outs = trace(d, 2.0, 600);
     let tail = &outs[400..];
     let du = chatter(tail);
     assert!(du < 0.1, "default: mean |Δu| {du} V");
-    let alpha_min = tail.iter().map(|o| o.alpha).fold(Real::MAX, Real::min);
+    let n = tail.len() as Real;
+    let alpha_mean = tail.iter().map(|o| o.alpha).sum::<Real>() / n;
+    let alpha_max = tail.iter().map(|o| o.alpha).fold(Real::MIN, Real::max);
     let nu_max = tail
         .iter()
         .map(|o| o.traction_torque)
         .fold(Real::MIN, Real::max);
-    assert!(alpha_min > 1.0, "still slipping: α̂ ≥ {alpha_min}");
+    assert!(
+        alpha_mean > 0.2 * 0.75 && alpha_max < 2.0 * 0.75,
+        "slip held near α*: mean {alpha_mean}, max {alpha_max}"
+    );
     assert!(nu_max < -0.1, "ν cuts the tracker: ν ≤ {nu_max}");
-    assert!(tail.iter().all(|o| o.state != TractionState::Grip));
+    let mut off = d;
+    off.traction = TractionKind::None;
+    let off_tail = &trace(off, 2.0, 600)[400..];
+    let off_mean = off_tail.iter().map(|o| o.alpha).sum::<Real>() / n;
+    assert!(off_mean > 4.0 * alpha_mean, "off: {off_mean} vs {alpha_mean}");
     let mut printed = d;
-    printed.slip_velocity.slip_inertia = 0.1;
-    printed.slip_velocity.smoothing = 0.0;
+    printed.slip_velocity = SlipVelocityParams {
+        slip_inertia: 0.1,
+        smoothing: 0.0,
+        ..SlipVelocityParams::table2()
+    };
     let du_p = chatter(&trace(printed, 2.0, 600)[400..]);
     assert!(
         du_p > 0.5 && du_p > 20.0 * du,
