@@ -469,20 +469,22 @@ typedef struct tr_sliding_mode_config {
 } tr_sliding_mode_config;
 
 /**
- * Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: the defaults
- * are the Table 2 reproduction's (python/traction/scenarios/table2.toml, experiment 5).
+ * Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
+ * scaled from the wheel (the engagement slip α* = max(engagement_ratio*|ω_ref|,
+ * floor), a = 1/α*, ε*J_s = 3(1 - e^-1)*α*); Table 2's calibration sets slip_inertia
+ * 1, decay_rate 0.2, epsilon 5, smoothing 0.1 (python/traction/scenarios/table2.toml).
  */
 typedef struct tr_slip_velocity_config {
   /**
-   * Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 1.
+   * Slip-scaling inertia J_s [kg*m^2], [0, 1e3]; 0 = wheel.inertia. Default 0.
    */
   double slip_inertia;
   /**
-   * Decay rate a of g = exp(-a|α|) [s/rad], (0, 1e3]. Default 0.2.
+   * Decay rate a of g = exp(-a|α|) [s/rad], [0, 1e3]; 0 = 1/α*. Default 0.
    */
   double decay_rate;
   /**
-   * Boundary layer ε [rad/(s*kg*m^2)], (0, 1e6]. Default 5.
+   * Boundary layer ε [rad/(s*kg*m^2)], [0, 1e6]; 0 = 3(1 - e^-1)*α*/J_s. Default 0.
    */
   double epsilon;
   /**
@@ -492,9 +494,35 @@ typedef struct tr_slip_velocity_config {
   /**
    * Time constant of the first-order low-pass on ν before φ = τ + ν [s],
    * [0, 10]; 0 = the static law as printed, which limit-cycles at half the
-   * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
+   * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.2.
    */
   double smoothing;
+  /**
+   * Engagement slip ratio κ* [-], (0, 1]: α* = max(κ*|ω_ref|, floor). Default 0.15.
+   */
+  double engagement_ratio;
+  /**
+   * Floor of α* [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
+   * the sampled loop's stability). Default 0.
+   */
+  double engagement_floor;
+  /**
+   * Non-zero: peak seeking (α* adapted on the slope of d̂ against α̂). Default 0.
+   */
+  uint8_t peak_seeking;
+  /**
+   * Peak seeking's largest rate of ln α* [1/s], (0, 100]. Default 0.3.
+   */
+  double seek_rate;
+  /**
+   * Peak seeking's averaging window [s], [0.01, 100]. Default 1.
+   */
+  double seek_window;
+  /**
+   * Peak seeking's range: α* within [1/range, range] x its derived value [-],
+   * [1, 1e3]. Default 4.
+   */
+  double seek_range;
 } tr_slip_velocity_config;
 
 /**

@@ -386,23 +386,39 @@ pub struct tr_sliding_mode_config {
     pub discrete_layer: u8,
 }
 
-/// Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: the defaults
-/// are the Table 2 reproduction's (python/traction/scenarios/table2.toml, experiment 5).
+/// Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
+/// scaled from the wheel (the engagement slip α* = max(engagement_ratio*|ω_ref|,
+/// floor), a = 1/α*, ε*J_s = 3(1 - e^-1)*α*); Table 2's calibration sets slip_inertia
+/// 1, decay_rate 0.2, epsilon 5, smoothing 0.1 (python/traction/scenarios/table2.toml).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct tr_slip_velocity_config {
-    /// Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 1.
+    /// Slip-scaling inertia J_s [kg*m^2], [0, 1e3]; 0 = wheel.inertia. Default 0.
     pub slip_inertia: f64,
-    /// Decay rate a of g = exp(-a|α|) [s/rad], (0, 1e3]. Default 0.2.
+    /// Decay rate a of g = exp(-a|α|) [s/rad], [0, 1e3]; 0 = 1/α*. Default 0.
     pub decay_rate: f64,
-    /// Boundary layer ε [rad/(s*kg*m^2)], (0, 1e6]. Default 5.
+    /// Boundary layer ε [rad/(s*kg*m^2)], [0, 1e6]; 0 = 3(1 - e^-1)*α*/J_s. Default 0.
     pub epsilon: f64,
     /// Relative robust gain η [-], [0, 100]. Default 1.
     pub eta: f64,
     /// Time constant of the first-order low-pass on ν before φ = τ + ν [s],
     /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the
-    /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
+    /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.2.
     pub smoothing: f64,
+    /// Engagement slip ratio κ* [-], (0, 1]: α* = max(κ*|ω_ref|, floor). Default 0.15.
+    pub engagement_ratio: f64,
+    /// Floor of α* [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
+    /// the sampled loop's stability). Default 0.
+    pub engagement_floor: f64,
+    /// Non-zero: peak seeking (α* adapted on the slope of d̂ against α̂). Default 0.
+    pub peak_seeking: u8,
+    /// Peak seeking's largest rate of ln α* [1/s], (0, 100]. Default 0.3.
+    pub seek_rate: f64,
+    /// Peak seeking's averaging window [s], [0.01, 100]. Default 1.
+    pub seek_window: f64,
+    /// Peak seeking's range: α* within [1/range, range] x its derived value [-],
+    /// [1, 1e3]. Default 4.
+    pub seek_range: f64,
 }
 
 /// Slip-ratio baseline (`cfg.slip_ratio`).
@@ -673,6 +689,12 @@ fn config_to_c(c: &PipelineConfig) -> tr_pipeline_config {
             epsilon: d(sv.epsilon),
             eta: d(sv.eta),
             smoothing: d(sv.smoothing),
+            engagement_ratio: d(sv.engagement_ratio),
+            engagement_floor: d(sv.engagement_floor),
+            peak_seeking: sv.peak_seeking as u8,
+            seek_rate: d(sv.seek_rate),
+            seek_window: d(sv.seek_window),
+            seek_range: d(sv.seek_range),
         },
         slip_ratio: tr_slip_ratio_config {
             min_rim_speed: d(sr.min_rim_speed),
@@ -798,6 +820,12 @@ fn config_from_c(c: &tr_pipeline_config) -> Result<PipelineConfig, &'static str>
             epsilon: r(sv.epsilon),
             eta: r(sv.eta),
             smoothing: r(sv.smoothing),
+            engagement_ratio: r(sv.engagement_ratio),
+            engagement_floor: r(sv.engagement_floor),
+            peak_seeking: sv.peak_seeking != 0,
+            seek_rate: r(sv.seek_rate),
+            seek_window: r(sv.seek_window),
+            seek_range: r(sv.seek_range),
         },
         slip_ratio: SlipRatioParams {
             min_rim_speed: r(sr.min_rim_speed),
@@ -1319,7 +1347,7 @@ mod tests {
     }
 
     #[test]
-    fn defaults_are_the_table2_controller() {
+    fn defaults_are_the_controller_scaled_from_the_wheel() {
         let c = default_cfg();
         assert_eq!(c.traction, TR_TRACTION_SLIP_VELOCITY);
         let sv = &c.slip_velocity;
@@ -1331,8 +1359,25 @@ mod tests {
                 sv.eta,
                 sv.smoothing
             ),
-            (1.0, 0.2, 5.0, 1.0, 0.1)
+            (0.0, 0.0, 0.0, 1.0, 0.2)
         );
+        assert_eq!((sv.engagement_ratio, sv.engagement_floor), (0.15, 0.0));
+        assert_eq!(
+            (sv.peak_seeking, sv.seek_rate, sv.seek_window, sv.seek_range),
+            (0, 0.3, 1.0, 4.0)
+        );
+        // The C fields reach the core, peak seeking included.
+        let mut c = default_cfg();
+        c.slip_velocity.peak_seeking = 1;
+        c.slip_velocity.seek_range = 0.5;
+        let mut e = zeroed_err();
+        assert_eq!(
+            unsafe { tr_pipeline_config_check(&c, &mut e) },
+            TR_ERR_CONFIG_OUT_OF_RANGE
+        );
+        assert_eq!(text(&e.field), "slip_velocity.seek_range");
+        let back = config_from_c(&c).unwrap().slip_velocity;
+        assert!(back.peak_seeking && back.seek_range == 0.5);
     }
 
     #[test]
