@@ -415,15 +415,17 @@ fn vehicle_defaults() -> PyResult<String> {
 /// (`traction_sim::lean`) in parallel on all cores; returns a dict of 1-D arrays,
 /// one entry per run: final_x, displacement, steady_force, peak_force,
 /// max_v_over_r, max_v_over_r_true, alpha_ss_{right,left},
-/// alpha_ss_true_{right,left}, max_voltage_{right,left}, grip_{right,left},
-/// plant_steps; and `wall_s`, the wall time of the batch itself [s].
+/// alpha_ss_true_{right,left}, max_voltage_{right,left}, effort_tv_{right,left}
+/// (Σ|Δu| of the applied voltage [V]), grip_{right,left}, plant_steps; and `wall_s`,
+/// the wall time of the batch itself [s].
 ///
-/// `epsilon`, `eta` (optional, one per run) override `controller.slip_velocity`;
-/// `duration` overrides `timing.duration`. `engine`: "lanes" (default) or
-/// "reference"; `tire`: "table" (default) or "exact"; `sensing`: "simulated"
-/// (default) or "ideal". Raises ValueError naming the run and the field.
+/// `epsilon`, `eta`, `engagement_ratio`, `smoothing` (optional, one per run) override
+/// `controller.slip_velocity`; `duration` overrides `timing.duration`. `engine`:
+/// "lanes" (default) or "reference"; `tire`: "table" (default) or "exact";
+/// `sensing`: "simulated" (default) or "ideal". Raises ValueError naming the run and
+/// the field.
 #[pyfunction]
-#[pyo3(signature = (toml, seeds, epsilon=None, eta=None, duration=None, engine="lanes", tire="table", sensing="simulated", steady_window=2.0))]
+#[pyo3(signature = (toml, seeds, epsilon=None, eta=None, duration=None, engine="lanes", tire="table", sensing="simulated", steady_window=2.0, engagement_ratio=None, smoothing=None))]
 #[allow(clippy::too_many_arguments)]
 fn lean_batch<'py>(
     py: Python<'py>,
@@ -436,6 +438,8 @@ fn lean_batch<'py>(
     tire: &str,
     sensing: &str,
     steady_window: f64,
+    engagement_ratio: Option<Vec<f64>>,
+    smoothing: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use traction_sim::lean::{self, Engine, LeanOptions, Sensing, TireEval};
     let bad = |what: &str, v: &str, allowed: &str| {
@@ -460,7 +464,12 @@ fn lean_batch<'py>(
         steady_window,
     };
     let n = seeds.len();
-    for (name, v) in [("epsilon", &epsilon), ("eta", &eta)] {
+    for (name, v) in [
+        ("epsilon", &epsilon),
+        ("eta", &eta),
+        ("engagement_ratio", &engagement_ratio),
+        ("smoothing", &smoothing),
+    ] {
         if let Some(v) = v {
             if v.len() != n {
                 return Err(PyValueError::new_err(format!(
@@ -490,6 +499,12 @@ fn lean_batch<'py>(
             if let Some(e) = &eta {
                 s.controller.slip_velocity.eta = e[j];
             }
+            if let Some(e) = &engagement_ratio {
+                s.controller.slip_velocity.engagement_ratio = e[j];
+            }
+            if let Some(e) = &smoothing {
+                s.controller.slip_velocity.smoothing = e[j];
+            }
             (s, seeds[j])
         })
         .collect();
@@ -511,6 +526,8 @@ fn lean_batch<'py>(
         "alpha_ss_true_left",
         "max_voltage_right",
         "max_voltage_left",
+        "effort_tv_right",
+        "effort_tv_left",
         "grip_right",
         "grip_left",
         "plant_steps",
@@ -533,6 +550,8 @@ fn lean_batch<'py>(
             s.alpha_ss_true[1],
             s.max_voltage[0],
             s.max_voltage[1],
+            s.effort_tv[0],
+            s.effort_tv[1],
             s.grip[0],
             s.grip[1],
             s.plant_steps as f64,

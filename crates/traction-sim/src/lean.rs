@@ -142,6 +142,10 @@ pub struct Summary {
     pub alpha_ss_true: [f64; 2],
     /// Maximum |applied voltage| over the run, right, left \[V\].
     pub max_voltage: [f64; 2],
+    /// Total variation of the applied voltage over the control samples,
+    /// Σ_k |u_k − u_{k−1}| (`np.sum(np.abs(np.diff(u)))` of the record's
+    /// `<wheel>.voltage`), right, left \[V\].
+    pub effort_tv: [f64; 2],
     /// The grip multipliers drawn for this seed (right, left).
     pub grip: [f64; 2],
     /// Plant steps integrated.
@@ -257,6 +261,8 @@ struct Acc {
     force_sum: f64,
     alpha_sum: [f64; 2],
     alpha_true_sum: [f64; 2],
+    /// The previous sample's voltages (None before the first sample).
+    last_u: Option<[f64; 2]>,
 }
 
 impl Acc {
@@ -275,6 +281,7 @@ impl Acc {
             force_sum: 0.0,
             alpha_sum: [0.0; 2],
             alpha_true_sum: [0.0; 2],
+            last_u: None,
         }
     }
 
@@ -300,6 +307,12 @@ impl Acc {
         for i in 0..2 {
             s.max_voltage[i] = s.max_voltage[i].max(u[i].abs());
         }
+        if let Some(last) = self.last_u {
+            for i in 0..2 {
+                s.effort_tv[i] += (u[i] - last[i]).abs();
+            }
+        }
+        self.last_u = Some(u);
         if t >= self.steady_from {
             self.n_steady += 1;
             self.force_sum += p.tether_force;
@@ -1183,6 +1196,7 @@ pub fn summarize_record(s: &Scenario, rec: &crate::Record, steady_window: f64) -
             .fold(0.0, |a, b| a + b)
             / m;
         out.max_voltage[i] = u.iter().fold(0.0, |a: f64, b| a.max(b.abs()));
+        out.effort_tv[i] = u.windows(2).fold(0.0, |a, d| a + (d[1] - d[0]).abs());
     }
     Some(out)
 }
@@ -1210,7 +1224,19 @@ mod tests {
         ))
         .unwrap();
         modified.estimator.filter.variant = FilterVariant::Modified;
+        // Robot 2 with the traction controller at its defaults (the law scaled from
+        // the wheel), and with peak seeking.
+        let mut robot2 = Scenario::from_toml(include_str!(
+            "../../../python/traction/scenarios/robot2/pull.toml"
+        ))
+        .unwrap();
+        robot2.timing.duration = 5.0;
+        robot2.controller.traction = traction_core::pipeline::TractionKind::SlipVelocity;
+        let mut seeking = robot2.clone();
+        seeking.controller.slip_velocity.peak_seeking = true;
         vec![
+            ("robot2 defaults", robot2),
+            ("robot2 peak seeking", seeking),
             ("table2", table2()),
             ("table2 slip-ratio", ratio),
             ("table2 4 s", short),
@@ -1310,6 +1336,8 @@ mod tests {
                     ("max_v_over_r", a.max_v_over_r, b.max_v_over_r, 1.0),
                     ("alpha_ss right", a.alpha_ss[0], b.alpha_ss[0], 1.0),
                     ("alpha_ss left", a.alpha_ss[1], b.alpha_ss[1], 1.0),
+                    ("effort_tv right", a.effort_tv[0], b.effort_tv[0], 100.0),
+                    ("effort_tv left", a.effort_tv[1], b.effort_tv[1], 100.0),
                     (
                         "alpha_ss_true right",
                         a.alpha_ss_true[0],

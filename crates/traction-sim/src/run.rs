@@ -122,9 +122,10 @@ fn column_names(variants: [&str; 2]) -> Vec<String> {
 /// robust gain β [N·m] (idem), λ̂ = 1 − (v̂/r)/ω̂ [-] (NaN below
 /// `controller.slip_ratio.min_rim_speed`), w (or λ̂ − λ* for the slip-ratio
 /// baseline; NaN without a traction controller), the slip neighbourhood for the
-/// current |τ| [rad/s] and the thesis's eq. 51 bound [rad/s] (NaN unless
-/// slip_velocity), the pipeline's flags.
-pub const CONTROL_COLUMNS: [&str; 10] = [
+/// current |τ| [rad/s] and the thesis's eq. 51 bound [rad/s] at the current
+/// engagement slip, the engagement slip α* [rad/s] (peak seeking's factor included;
+/// these three NaN unless slip_velocity), the pipeline's flags.
+pub const CONTROL_COLUMNS: [&str; 11] = [
     "tracker_torque",
     "nu",
     "torque",
@@ -134,6 +135,7 @@ pub const CONTROL_COLUMNS: [&str; 10] = [
     "w",
     "bound",
     "bound_thesis",
+    "engagement",
     "flags",
 ];
 
@@ -206,12 +208,13 @@ impl Sensors {
 
 /// The diagnostics of a wheel's controller that do not act on the loop: λ̂ with the
 /// baseline's rim-speed guard, and the slip-velocity controller's neighbourhood
-/// bounds (eq. 50–51) for the current tracker torque.
+/// bounds (eq. 50–51) for the current tracker torque and engagement slip.
 pub(crate) struct Diagnostics {
     radius: f64,
     min_rim_speed: f64,
-    /// The slip-velocity controller (its bound), when the wheel runs one.
-    bound: Option<(TractionController, f64, f64)>,
+    /// The slip-velocity controller (its bound) and the bound's damping, when the
+    /// wheel runs one.
+    bound: Option<(TractionController, f64)>,
 }
 
 impl Diagnostics {
@@ -223,12 +226,7 @@ impl Diagnostics {
             .unwrap_or(nominal_model(s).damping);
         let bound = if cfg.traction == TractionKind::SlipVelocity {
             let wheel = Wheel::new(&cfg.wheel)?;
-            let sv = &cfg.slip_velocity;
-            Some((
-                TractionController::new(sv, &wheel)?,
-                damping,
-                thesis_neighbourhood_bound(sv.epsilon, sv.slip_inertia, damping),
-            ))
+            Some((TractionController::new(&cfg.slip_velocity, &wheel)?, damping))
         } else {
             None
         };
@@ -239,8 +237,9 @@ impl Diagnostics {
         })
     }
 
-    /// (λ̂, bound, eq. 51 bound) of an output.
-    fn of(&self, o: &PipelineOutput) -> [f64; 3] {
+    /// (λ̂, bound, eq. 51 bound) of an output, at the pipeline's engagement slip
+    /// `engagement` [rad/s].
+    fn of(&self, o: &PipelineOutput, engagement: f64) -> [f64; 3] {
         let lambda = traction_core::tire::slip_ratio(
             o.omega,
             o.ground_speed * self.radius,
@@ -249,10 +248,11 @@ impl Diagnostics {
         )
         .unwrap_or(f64::NAN);
         match &self.bound {
-            Some((c, damping, thesis)) => [
+            // Eq. 51 with ε·Ĵ = the law's ε·Ĵ_s at this engagement slip.
+            Some((c, damping)) => [
                 lambda,
-                c.neighbourhood_bound(o.tracker_torque, *damping),
-                *thesis,
+                c.neighbourhood_bound_at(o.tracker_torque, *damping, engagement),
+                thesis_neighbourhood_bound(c.layer_at(engagement), 1.0, *damping),
             ],
             None => [lambda, f64::NAN, f64::NAN],
         }
@@ -431,8 +431,9 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                 ]);
             }
         }
-        for (c, d) in out.iter().zip(&diag) {
-            let [lambda, bound, bound_thesis] = d.of(c);
+        for ((c, d), p) in out.iter().zip(&diag).zip(&ctrl) {
+            let engagement = p.traction_engagement();
+            let [lambda, bound, bound_thesis] = d.of(c, engagement);
             row.extend_from_slice(&[
                 c.tracker_torque,
                 c.traction_torque,
@@ -443,6 +444,7 @@ pub fn simulate(s: &Scenario, seed: u64) -> Result<Record, ScenarioError> {
                 c.w,
                 bound,
                 bound_thesis,
+                engagement,
                 c.flags as f64,
             ]);
         }
