@@ -6,10 +6,12 @@
  * (detector state, flags) exactly. Also checks the actuator contract on every
  * step: the voltage is finite and within +-wheel.voltage_limit.
  *
- * Case 0 runs every default (tr_pipeline_config_default: the Table 2 traction
- * controller, slip_inertia 1 and a 0.1 s low-pass on nu): the replay also checks
- * that it covers a traction loss handled by the traction controller (the
- * detector leaves grip and nu cuts at least half of the tracker's torque).
+ * Case 0 runs every default (tr_pipeline_config_default: the traction controller
+ * scaled from the wheel, the engagement slip 0.15 |omega_ref|, a 0.2 s low-pass on
+ * nu): the replay also checks that it covers a traction loss handled by the traction
+ * controller (the detector leaves grip and nu cuts at least half of the tracker's
+ * torque). Case 2 is Table 2's explicit calibration, case 3 the defaults with peak
+ * seeking.
  *
  * Build and run: tests/c/run.sh. Exit status 0 only if every step matches.
  */
@@ -24,13 +26,24 @@
 #define MAX_COLS 40
 #define LINE_LEN 8192
 
-/* The two configurations of pipeline_reference.py's CASES. */
+/* The configurations of pipeline_reference.py's CASES. */
 static int configure(int which, tr_pipeline_config *cfg) {
     if (tr_pipeline_config_default(cfg) != TR_OK) {
         return -1;
     }
     switch (which) {
-    case 0: /* every default (traction: slip_inertia 1, smoothing 0.1 s) */
+    case 0: /* every default (traction scaled from the wheel, smoothing 0.2 s) */
+        return 0;
+    case 2: /* Table 2's calibration (experiment 5) */
+        cfg->slip_velocity.slip_inertia = 1.0;
+        cfg->slip_velocity.decay_rate = 0.2;
+        cfg->slip_velocity.epsilon = 5.0;
+        cfg->slip_velocity.smoothing = 0.1;
+        return 0;
+    case 3: /* the defaults with peak seeking */
+        cfg->slip_velocity.peak_seeking = 1;
+        cfg->slip_velocity.seek_window = 0.3;
+        cfg->slip_velocity.seek_rate = 2.0;
         return 0;
     case 1: /* modified filter, output feedback, 12-bit counter, measured voltage, no traction */
         cfg->filter.variant = TR_FILTER_MODIFIED;

@@ -28,11 +28,19 @@ One step of length dt, in order:
 7. tracker: sliding mode tau = J[(B/J)w - K0 e1 - K1 e2 + th_r''] - beta tanh(3 s/eps)
    with rho(x) of eq. 36, conditional anti-windup; or output feedback
    u = (B/K) th_r' - K e - Ki int e, tau = K u;
-8. traction: nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - e^{-a|alpha|}),
-   low-passed nu_f = c nu_f + (1 - c) nu, c = e^{-dt/T} (T = traction.smoothing; 0: nu_f =
-   nu), phi = tau + nu_f clipped at K*u_max, u = phi/K; a missing alpha holds the static
-   nu (the low-pass runs on towards it) and never raises |phi| above its last valid value;
-   without a traction controller the tracker's own command is sent (output feedback: its
+8. traction: nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - e^{-a|alpha|}); each of
+   Js, a, eps left at 0 is derived from the engagement slip
+   a* = max(m max(kappa* |omega_ref|, a*_min), a*_min) (Js = the wheel's J, a = 1/a*,
+   eps Js = 3(1 - e^-1) a*), a*_min the larger of one encoder count per sample and the
+   slip at which the law's steepest slope 1.034 eta K u_max / a* is half the sampled
+   loop's gain margin B(1 + p)/(1 - p) (1 + c)/(1 - c); low-passed nu_f = c nu_f +
+   (1 - c) nu, c = e^{-dt/T} (T = traction.smoothing; 0: nu_f = nu), phi = tau + nu_f
+   clipped at K*u_max, u = phi/K; a missing alpha holds the static nu (the low-pass runs
+   on towards it) and never raises |phi| above its last valid value; peak seeking moves
+   ln m by seek_rate dt clamp(e, +-1), e the elasticity of the load -d_hat against alpha
+   (covariance of their 0.05 s low-passes about their means over seek_window), while the
+   law is engaged (|nu| >= 0.1 eta |tau|) and excited (spread >= 0.1 a*); without a
+   traction controller the tracker's own command is sent (output feedback: its
    voltage u; sliding mode: tau/K);
 9. final clip to +-u_max.
 
@@ -135,13 +143,19 @@ class Config:
     damping_uncertainty: float = 0.25
     disturbance_bound: float = 0.0
     discrete_layer: bool = True
-    # traction
+    # traction (0 = derived from the engagement slip a*)
     traction_enabled: bool = True
-    slip_inertia: float = 1.0
-    decay_rate: float = 0.2
-    traction_epsilon: float = 5.0
+    slip_inertia: float = 0.0
+    decay_rate: float = 0.0
+    traction_epsilon: float = 0.0
     eta: float = 1.0
-    smoothing: float = 0.1  # low-pass time constant on nu [s]; 0 = the law as printed
+    smoothing: float = 0.2  # low-pass time constant on nu [s]; 0 = the law as printed
+    engagement_ratio: float = 0.15
+    engagement_floor: float = 0.0
+    peak_seeking: bool = False
+    seek_rate: float = 0.3
+    seek_window: float = 1.0
+    seek_range: float = 4.0
 
 
 def clamp_sym(x: float, limit: float) -> float:
@@ -584,21 +598,94 @@ class OutputFeedback:
         return v, fl
 
 
+#: 3 (1 - e^-1): eps Js = ENGAGEMENT_LAYER a* puts 3 w/eps = 1 at alpha = a* (a = 1/a*).
+ENGAGEMENT_LAYER = 1.896361676485673
+#: Upper bound of max_x sech^2(f(x)) f'(x), f(x) = x (1 - e^-|x|)/(1 - e^-1) (1.0333).
+MAX_SLOPE = 1.034
+MARGIN_SHARE = 0.5
+MIN_ENGAGEMENT = 1e-3
+SEEK_FILTER, SEEK_EXCITATION, SEEK_ENGAGED = 0.05, 0.1, 0.1
+REAL_MAX = sys.float_info.max
+
+
+def engagement_floor(c: Config) -> float:
+    """a*_min [rad/s]: the larger of one encoder count per sample and the slip at which
+    the derived law's steepest slope is MARGIN_SHARE of the sampled loop's gain margin
+    (Jury: B (1 + p)/(1 - p) (1 + c)/(1 - c), p = e^{-B T/J}, c = e^{-T/T_nu})."""
+    if c.engagement_floor > 0.0:
+        return c.engagement_floor
+    t, j, b = c.sample_period, c.inertia, c.damping
+    resolution = (2.0 * PI / c.counts_per_rev) / t if c.counts_per_rev >= 1.0 else 0.0
+    x = b * t / j
+    if x > 1e-6:
+        p = math.exp(-x)
+        wheel = b * (1.0 + p) / (1.0 - p)
+    else:
+        wheel = 2.0 * j / t
+    if c.smoothing > 0.0:
+        cc = math.exp(-t / c.smoothing)
+        wheel *= (1.0 + cc) / (1.0 - cc)
+    stability = MAX_SLOPE * c.eta * (c.torque_per_volt * c.voltage_limit) / (MARGIN_SHARE * wheel)
+    f = resolution if resolution > stability else stability
+    return f if f > MIN_ENGAGEMENT else MIN_ENGAGEMENT
+
+
 class Traction:
     """Eq. 37-51: nu = -eta |tau| tanh(3 w/eps), w = (alpha/Js)(1 - g), g = exp(-a |alpha|);
+    Js, a, eps derived from the engagement slip a* where 0 (module docstring, stage 8);
     phi = tau + nu_f with nu_f = c nu_f + (1 - c) nu, c = exp(-dt/T_nu), the first-order
     low-pass of ``traction.smoothing`` (T_nu = 0: nu_f = nu, no state). A missing alpha
     holds the static nu (nu_f keeps converging to it) and caps |phi| at the last |phi|
     applied with a valid alpha (0 before the first): losing the slip never raises the
-    torque. The pipeline never steps it with a bad dt (those steps return early)."""
+    torque. Peak seeking adapts ln m (the factor on a*) on the slope of -d_hat against
+    alpha. The pipeline never steps it with a bad dt (those steps return early)."""
 
     def __init__(self, cfg: Config):
         self.c = cfg
         self.hold_nu = 0.0  # static nu of the last valid alpha
         self.hold_abs_phi = 0.0  # |phi| applied at the last valid alpha
         self.nu_f = 0.0
+        self.js = cfg.slip_inertia if cfg.slip_inertia > 0.0 else cfg.inertia
+        self.floor = engagement_floor(cfg)
+        self.ln_range = math.log(cfg.seek_range)
+        self.ln_m = 0.0
+        self.seek_state = None  # [alpha, load, mean_alpha, mean_load, var_alpha, cov]
 
-    def step(self, alpha, tau, dt):
+    def engagement(self, omega_ref: float) -> float:
+        c = self.c
+        speed = abs(omega_ref) if math.isfinite(omega_ref) else 0.0
+        raw = c.engagement_ratio * speed
+        base = raw if raw > self.floor else self.floor
+        a = float(np.exp(self.ln_m)) * base
+        return min(a, REAL_MAX) if a > self.floor else self.floor
+
+    def seek(self, alpha: float, load: float, engagement: float, engaged: bool, dt: float):
+        c = self.c
+        if not math.isfinite(load):
+            return
+        cf, cs = float(np.exp(-dt / SEEK_FILTER)), float(np.exp(-dt / c.seek_window))
+        if self.seek_state is None:
+            self.seek_state = [alpha, load, alpha, load, 0.0, 0.0]
+        fa, fl, ma, ml, va, cov = self.seek_state
+        fa = cf * fa + (1.0 - cf) * alpha
+        fl = cf * fl + (1.0 - cf) * load
+        ma = cs * ma + (1.0 - cs) * fa
+        ml = cs * ml + (1.0 - cs) * fl
+        da, dl = fa - ma, fl - ml
+        va = cs * va + (1.0 - cs) * da * da
+        cov = cs * cov + (1.0 - cs) * da * dl
+        if not all(math.isfinite(v) for v in (va, cov, ma, ml)):
+            self.seek_state = None
+            return
+        self.seek_state = [fa, fl, ma, ml, va, cov]
+        spread = SEEK_EXCITATION * engagement
+        level = abs(ml)
+        if engaged and va > spread * spread and level > 0.0:
+            e = cov / va * engagement / level
+            step = c.seek_rate * dt * clamp_sym(e, 1.0)
+            self.ln_m = clamp_sym(self.ln_m + step, self.ln_range)
+
+    def step(self, alpha, tau, dt, omega_ref=0.0, disturbance=math.nan):
         c = self.c
         fl = 0
         k, umax = c.torque_per_volt, c.voltage_limit
@@ -609,11 +696,18 @@ class Traction:
             applied, voltage, sat = actuator(tau, k, umax)
             return 0.0, applied, voltage, fl | (SATURATED if sat else 0)
         eta_abs = c.eta * abs(tau)
+        engagement = self.engagement(omega_ref)
         valid = math.isfinite(alpha)
         if valid:
-            g = float(np.exp(-c.decay_rate * abs(alpha)))  # eq. 40
-            w = alpha * (1.0 - g) / c.slip_inertia  # eq. 47
-            nu = -eta_abs * float(np.tanh(3.0 * w / c.traction_epsilon))  # eq. 49
+            a = c.decay_rate if c.decay_rate > 0.0 else 1.0 / engagement
+            g = float(np.exp(-a * abs(alpha)))  # eq. 40
+            z = alpha * (1.0 - g)
+            w = z / self.js  # eq. 47
+            if c.traction_epsilon > 0.0:
+                arg = 3.0 * w / c.traction_epsilon
+            else:  # eps = 3 (1 - e^-1) a*/Js: Js cancels
+                arg = (z / engagement) * (3.0 / ENGAGEMENT_LAYER)
+            nu = -eta_abs * float(np.tanh(arg))  # eq. 49
         else:
             fl |= MISSING_SLIP
             nu = self.hold_nu
@@ -631,6 +725,10 @@ class Traction:
             fl |= SATURATED
         if valid:
             self.hold_nu, self.hold_abs_phi = nu, abs(applied)
+            if c.peak_seeking:
+                engaged = eta_abs > 0.0 and abs(nu) >= SEEK_ENGAGED * eta_abs
+                # d_hat is the load's deceleration: the traction torque is -J d_hat.
+                self.seek(alpha, -disturbance, engagement, engaged, dt)
         return nu_out, applied, voltage, fl
 
 
@@ -777,7 +875,7 @@ class Pipeline:
             tau = own * c.torque_per_volt
         fl |= tfl
         if c.traction_enabled:
-            nu, phi, voltage, cfl = self.traction.step(alpha, tau, dt)
+            nu, phi, voltage, cfl = self.traction.step(alpha, tau, dt, om_r, dist)
         elif own is not None:
             # No traction controller: the tracker's own command.
             nu, phi, voltage, cfl = 0.0, tau, own, 0
@@ -813,10 +911,10 @@ class Pipeline:
 # ------------------------------------------------------------------- scenario
 CASES = {
     # Case 0: every default (augmented filter, sliding-mode tracker, traction control on
-    # as in the Table 2 reproduction: slip_inertia 1, smoothing 0.1 s). The tether stalls
-    # the robot, the wheel loses grip (detector: losing traction) and the traction
-    # controller cuts the saturated tracker's torque, holding the slip at a few rad/s
-    # (check_loss_handled).
+    # with its scales derived from the wheel: the engagement slip 0.15 |omega_ref|, a 0.2 s
+    # low-pass). The tether stalls the robot, the wheel loses grip (detector: losing
+    # traction) and the traction controller cuts the saturated tracker's torque, holding
+    # the slip near the engagement slip (check_loss_handled).
     0: {},
     # Case 1: the thesis's estimation experiment: modified filter, output-feedback
     # tracker, traction controller off; a 12-bit counter that wraps every revolution,
@@ -829,6 +927,12 @@ CASES = {
         "voltage_source": "measured",
         "traction_enabled": False,
     },
+    # Case 2: the traction controller with Table 2's explicit calibration (experiment 5:
+    # eps = 5, a = 0.2, Js = 1, a 0.1 s low-pass; scenarios/table2.toml).
+    2: {"slip_inertia": 1.0, "decay_rate": 0.2, "traction_epsilon": 5.0, "smoothing": 0.1},
+    # Case 3: the defaults with peak seeking (a short window and a fast rate, so that the
+    # engagement slip moves within the 4 s run).
+    3: {"peak_seeking": True, "seek_window": 0.3, "seek_rate": 2.0},
 }
 
 
@@ -1002,16 +1106,23 @@ def summary(text: str) -> str:
     return "\n".join(lines)
 
 
+#: Where each case with a traction controller must hold the slip over its last 0.25 s
+#: [rad/s]: the defaults near the engagement slip 0.15 * 5 rad/s = 0.75 rad/s; Table 2's
+#: calibration at a few rad/s.
+HELD_SLIP = {0: (0.2 * 0.75, 2.0 * 0.75), 2: (1.0, 5.0)}
+
+
 def check_loss_handled(text: str, case: int = 0) -> str | None:
-    """None if `case` (the defaults) leaves grip and the traction controller handles it:
-    alpha beyond the detector's loss_slip, the correction cutting at least half of the
-    tracker's torque while not in grip, and |alpha| bounded; else what is missing."""
+    """None if `case` leaves grip and the traction controller handles it: alpha beyond
+    the detector's onset_slip, the correction cutting at least half of the tracker's
+    torque while not in grip, and alpha held within HELD_SLIP[case]; else what is
+    missing."""
     rows = [r for r in csv.DictReader(io.StringIO(text)) if int(r["case"]) == case]
     lost = [r for r in rows if int(r["state"]) != GRIP]
     if not lost:
         return f"case {case}: the detector never leaves grip"
-    if max(float(r["alpha"]) for r in lost) <= Config().loss_slip:
-        return f"case {case}: no slip beyond loss_slip"
+    if max(float(r["alpha"]) for r in lost) <= Config().onset_slip:
+        return f"case {case}: no slip beyond the detector's onset_slip"
     cut = max(
         -float(r["traction_torque"]) / abs(float(r["tracker_torque"]))
         for r in lost
@@ -1020,9 +1131,14 @@ def check_loss_handled(text: str, case: int = 0) -> str | None:
     if cut < 0.5:
         return f"case {case}: the traction controller cuts at most {cut:.0%} of tau"
     tail = [float(r["alpha"]) for r in rows[-25:]]
-    if max(tail) > 5.0 or min(tail) < 1.0:
-        return f"case {case}: slip not held in [1, 5] rad/s over the last 0.25 s"
+    lo, hi = HELD_SLIP[case]
+    if max(tail) > hi or min(tail) < lo:
+        return f"case {case}: slip not held in [{lo:g}, {hi:g}] rad/s over the last 0.25 s"
     return None
+
+
+def _tail(text: str, case: int, n: int = 25) -> list[dict]:
+    return [r for r in csv.DictReader(io.StringIO(text)) if int(r["case"]) == case][-n:]
 
 
 # ------------------------------------------------------------------ --check
@@ -1087,9 +1203,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=CSV_PATH)
     args = ap.parse_args(argv)
     text = render()
-    problem = check_loss_handled(text)
-    if problem is not None:
-        print(f"the golden scenario lost its traction-loss coverage: {problem}")
+    for case in HELD_SLIP:
+        problem = check_loss_handled(text, case)
+        if problem is not None:
+            print(f"the golden scenario lost its traction-loss coverage: {problem}")
+            return 1
+    if not any(int(r["case"]) == 3 and abs(float(r["alpha"])) > 2.0 for r in _tail(text, 3)):
+        print("the golden scenario lost its peak-seeking coverage: case 3's slip did not move")
         return 1
     if args.check:
         old = args.out.read_text() if args.out.exists() else ""

@@ -49,7 +49,7 @@ def test_sliding_mode_tracks_the_reference(dj, db):
     ("fragment", "field"),
     [
         ("[controller.slip_velocity]\neta = -1.0", "controller.slip_velocity.eta"),
-        ("[controller.slip_velocity]\nepsilon = 0.0", "controller.slip_velocity.epsilon"),
+        ("[controller.slip_velocity]\nepsilon = -1.0", "controller.slip_velocity.epsilon"),
         (
             "[controller.slip_velocity]\nslip_inertia = 1e9",
             "controller.slip_velocity.slip_inertia",

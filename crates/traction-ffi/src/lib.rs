@@ -387,17 +387,17 @@ pub struct tr_sliding_mode_config {
 }
 
 /// Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
-/// scaled from the wheel (the engagement slip α* = max(engagement_ratio*|ω_ref|,
-/// floor), a = 1/α*, ε*J_s = 3(1 - e^-1)*α*); Table 2's calibration sets slip_inertia
+/// scaled from the wheel (the engagement slip α_e = max(engagement_ratio |ω_ref|,
+/// floor), a = 1/α_e, ε*J_s = 3(1 - e^-1)*α_e); Table 2's calibration sets slip_inertia
 /// 1, decay_rate 0.2, epsilon 5, smoothing 0.1 (python/traction/scenarios/table2.toml).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct tr_slip_velocity_config {
     /// Slip-scaling inertia J_s [kg*m^2], [0, 1e3]; 0 = wheel.inertia. Default 0.
     pub slip_inertia: f64,
-    /// Decay rate a of g = exp(-a|α|) [s/rad], [0, 1e3]; 0 = 1/α*. Default 0.
+    /// Decay rate a of g = exp(-a|α|) [s/rad], [0, 1e3]; 0 = 1/α_e. Default 0.
     pub decay_rate: f64,
-    /// Boundary layer ε [rad/(s*kg*m^2)], [0, 1e6]; 0 = 3(1 - e^-1)*α*/J_s. Default 0.
+    /// Boundary layer ε [rad/(s*kg*m^2)], [0, 1e6]; 0 = 3(1 - e^-1)*α_e/J_s. Default 0.
     pub epsilon: f64,
     /// Relative robust gain η [-], [0, 100]. Default 1.
     pub eta: f64,
@@ -405,18 +405,18 @@ pub struct tr_slip_velocity_config {
     /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the
     /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.2.
     pub smoothing: f64,
-    /// Engagement slip ratio κ* [-], (0, 1]: α* = max(κ*|ω_ref|, floor). Default 0.15.
+    /// Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.15.
     pub engagement_ratio: f64,
-    /// Floor of α* [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
+    /// Floor of α_e [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
     /// the sampled loop's stability). Default 0.
     pub engagement_floor: f64,
-    /// Non-zero: peak seeking (α* adapted on the slope of d̂ against α̂). Default 0.
+    /// Non-zero: peak seeking (α_e adapted on the slope of d̂ against α̂). Default 0.
     pub peak_seeking: u8,
-    /// Peak seeking's largest rate of ln α* [1/s], (0, 100]. Default 0.3.
+    /// Peak seeking's largest rate of ln α_e [1/s], (0, 100]. Default 0.3.
     pub seek_rate: f64,
     /// Peak seeking's averaging window [s], [0.01, 100]. Default 1.
     pub seek_window: f64,
-    /// Peak seeking's range: α* within [1/range, range] x its derived value [-],
+    /// Peak seeking's range: α_e within [1/range, range] x its derived value [-],
     /// [1, 1e3]. Default 4.
     pub seek_range: f64,
 }

@@ -436,7 +436,7 @@ mod tests {
                 "controller.slip_velocity.eta",
             ),
             (
-                "[controller.slip_velocity]\nepsilon = 0.0\n",
+                "[controller.slip_velocity]\nepsilon = -1.0\n",
                 "controller.slip_velocity.epsilon",
             ),
             (

@@ -226,7 +226,10 @@ impl Diagnostics {
             .unwrap_or(nominal_model(s).damping);
         let bound = if cfg.traction == TractionKind::SlipVelocity {
             let wheel = Wheel::new(&cfg.wheel)?;
-            Some((TractionController::new(&cfg.slip_velocity, &wheel)?, damping))
+            Some((
+                TractionController::new(&cfg.slip_velocity, &wheel)?,
+                damping,
+            ))
         } else {
             None
         };

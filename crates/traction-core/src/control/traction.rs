@@ -179,7 +179,7 @@ pub struct SlipVelocityParams {
     /// Default 0.
     pub engagement_floor: Real,
     /// Peak seeking: adapt the engagement slip so that the slope of the traction
-    /// force against the slip (d̂ against α̂) goes to zero (module docs). Default false.
+    /// force against the slip (d̂ against α̂) goes to zero (module docs). Default `false`.
     pub peak_seeking: bool,
     /// Peak seeking's largest rate of ln α* [1/s], (0, 100]. Default 0.3.
     pub seek_rate: Real,
@@ -758,9 +758,9 @@ impl TractionController {
             return;
         }
         let window = self.p.seek_window;
-        let (cf, cs) = self.seek_coeffs.get(dt.get(), |t| {
-            (exp(-t / SEEK_FILTER), exp(-t / window))
-        });
+        let (cf, cs) = self
+            .seek_coeffs
+            .get(dt.get(), |t| (exp(-t / SEEK_FILTER), exp(-t / window)));
         let s = &mut self.seeker;
         if !s.started {
             (s.alpha, s.load, s.mean_alpha, s.mean_load) = (alpha, load, alpha, load);
@@ -914,32 +914,20 @@ mod tests {
     #[test]
     fn cancels_the_tracker_at_large_slip() {
         let mut c = controller(base());
-        let out = c.step(
-            inp(20.0, 1.0),
-            dt(0.01),
-        );
+        let out = c.step(inp(20.0, 1.0), dt(0.01));
         assert!(fabs(out.torque) < 1e-3, "η = 1 cancels: φ = {}", out.torque);
         let mut c = controller(SlipVelocityParams { eta: 1.2, ..base() });
-        let out = c.step(
-            inp(20.0, 1.0),
-            dt(0.01),
-        );
+        let out = c.step(inp(20.0, 1.0), dt(0.01));
         assert!(
             fabs(out.torque + 0.2) < 1e-3,
             "η = 1.2 reverses 20 %: {}",
             out.torque
         );
         // While gripping (small α) the tracker passes almost unchanged.
-        let out = c.step(
-            inp(0.05, 1.0),
-            dt(0.01),
-        );
+        let out = c.step(inp(0.05, 1.0), dt(0.01));
         assert!(fabs(out.nu) < 0.01, "ν = {} (< 1 % of τ)", out.nu);
         // Negative slip (wheel slower than the ground): ν pushes the other way.
-        let out = c.step(
-            inp(-20.0, 1.0),
-            dt(0.01),
-        );
+        let out = c.step(inp(-20.0, 1.0), dt(0.01));
         assert!(out.nu > 1.1);
     }
 
@@ -947,16 +935,10 @@ mod tests {
     fn missing_slip_never_increases_torque() {
         let mut c = controller(base());
         // Before any valid slip the hold is at zero torque.
-        let out = c.step(
-            inp(Real::NAN, 1.0),
-            dt(0.01),
-        );
+        let out = c.step(inp(Real::NAN, 1.0), dt(0.01));
         assert_eq!(out.torque, 0.0);
         assert_ne!(out.flags & flags::MISSING_SLIP, 0);
-        let last = c.step(
-            inp(3.0, 0.8),
-            dt(0.01),
-        );
+        let last = c.step(inp(3.0, 0.8), dt(0.01));
         assert!(last.nu < 0.0 && last.torque > 0.0);
         for (alpha, tau) in [
             (Real::NAN, 1.8),
@@ -976,10 +958,7 @@ mod tests {
             assert!(out.voltage.is_finite());
         }
         // A missing tracker torque: coast.
-        let out = c.step(
-            inp(1.0, Real::NAN),
-            dt(0.01),
-        );
+        let out = c.step(inp(1.0, Real::NAN), dt(0.01));
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
         assert_ne!(out.flags & flags::MISSING_INPUT, 0);
     }
@@ -1195,18 +1174,12 @@ mod tests {
     fn smoothed_missing_slip_never_increases_torque() {
         let mut c = table2(0.1);
         // Before any valid slip |φ| is held at 0.
-        let out = c.step(
-            inp(Real::NAN, 1.0),
-            dt(DT),
-        );
+        let out = c.step(inp(Real::NAN, 1.0), dt(DT));
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
         assert_ne!(out.flags & flags::MISSING_SLIP, 0);
         let mut last = Output::default();
         for _ in 0..50 {
-            last = c.step(
-                inp(3.0, 0.8),
-                dt(DT),
-            );
+            last = c.step(inp(3.0, 0.8), dt(DT));
         }
         assert!(last.nu < 0.0 && last.torque > 0.0);
         let mut nu_f = last.nu;
@@ -1237,10 +1210,7 @@ mod tests {
             assert!(out.voltage.is_finite() && fabs(out.voltage) <= 12.0);
         }
         // Valid again: the hold is released.
-        let out = c.step(
-            inp(0.0, 1.2),
-            dt(DT),
-        );
+        let out = c.step(inp(0.0, 1.2), dt(DT));
         assert_eq!(out.flags & flags::MISSING_SLIP, 0);
         assert!(out.torque > last.torque);
     }
@@ -1249,16 +1219,10 @@ mod tests {
     fn missing_tau_keeps_the_state() {
         let mut c = table2(0.1);
         for _ in 0..10 {
-            c.step(
-                inp(2.0, 0.5),
-                dt(DT),
-            );
+            c.step(inp(2.0, 0.5), dt(DT));
         }
         let held = c;
-        let out = c.step(
-            inp(5.0, Real::NAN),
-            dt(DT),
-        );
+        let out = c.step(inp(5.0, Real::NAN), dt(DT));
         assert_eq!((out.torque, out.voltage), (0.0, 0.0));
         assert_ne!(out.flags & flags::MISSING_INPUT, 0);
         assert_eq!(c, held);
@@ -1473,7 +1437,10 @@ mod tests {
     fn the_derived_floor_does_not_chatter_and_a_lower_one_does() {
         let floor = derived_engagement_floor(&SlipVelocityParams::default(), &rig());
         let (lo, hi) = at_the_floor(floor);
-        assert!(hi - lo < 1e-4 && lo > 0.0, "derived floor: α in [{lo}, {hi}]");
+        assert!(
+            hi - lo < 1e-4 && lo > 0.0,
+            "derived floor: α in [{lo}, {hi}]"
+        );
         let (lo, hi) = at_the_floor(floor / 4.0);
         assert!(hi - lo > 0.05, "a quarter of it: α in [{lo}, {hi}]");
     }

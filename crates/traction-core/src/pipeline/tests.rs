@@ -142,7 +142,10 @@ fn defaults_scale_from_the_wheel_and_handle_a_loss_without_chatter() {
     let d = PipelineConfig::default();
     let sv = d.slip_velocity;
     // Derived from the robot: Ĵ_s = the wheel's, a and ε from α* = 0.15·|ω_ref|.
-    assert_eq!((sv.slip_inertia, sv.decay_rate, sv.epsilon), (0.0, 0.0, 0.0));
+    assert_eq!(
+        (sv.slip_inertia, sv.decay_rate, sv.epsilon),
+        (0.0, 0.0, 0.0)
+    );
     assert_eq!((sv.engagement_ratio, sv.smoothing), (0.15, 0.2));
     // Grip lost at 2 s: over the last 2 s of a 6 s run the default controller
     // holds the slip steady near α* = 0.15·5 = 0.75 rad/s (without it the wheel
@@ -168,7 +171,10 @@ fn defaults_scale_from_the_wheel_and_handle_a_loss_without_chatter() {
     off.traction = TractionKind::None;
     let off_tail = &trace(off, 2.0, 600)[400..];
     let off_mean = off_tail.iter().map(|o| o.alpha).sum::<Real>() / n;
-    assert!(off_mean > 4.0 * alpha_mean, "off: {off_mean} vs {alpha_mean}");
+    assert!(
+        off_mean > 4.0 * alpha_mean,
+        "off: {off_mean} vs {alpha_mean}"
+    );
     let mut printed = d;
     printed.slip_velocity = SlipVelocityParams {
         slip_inertia: 0.1,
