@@ -6,6 +6,7 @@ demo      the thesis's estimation experiments (carpet, sand), figures, summary.j
 sim       run any scenario file
 table2    the thesis's Table 2 (traction controller gains) reproduced
 compare   slip-ratio baseline vs slip-velocity traction controller
+tune      traction-controller gains for a robot from a simulated gain sweep
 faults    fault scenarios (sensor/actuator failures, a lifted wheel)
 analyze   traction loss in a real robot log
 fit       Magic Formula / tether calibration fits
@@ -97,6 +98,29 @@ def _cmd_compare(a: argparse.Namespace) -> int:
     from traction.thesis.control import run_comparison
 
     run_comparison(a.runs, Path(a.out), progress=not a.quiet)
+    return 0
+
+
+def _cmd_tune(a: argparse.Namespace) -> int:
+    from traction import tune
+
+    if a.surface_preset and a.surface_file:
+        raise ValueError("--surface-preset and --surface-file: give one of them")
+    surface = a.surface_preset or (str(a.surface_file) if a.surface_file else None)
+    res = tune.tune(
+        a.robot,
+        Path(a.out),
+        seeds=a.seeds,
+        surface=surface,
+        alpha_ratio=a.alpha_ratio,
+        effort_ratio=a.effort_ratio,
+        plot=not a.no_plots,
+    )
+    print(tune.report(res))
+    print(res.snippet(), end="")
+    print(res.c_fields(), end="")
+    print(f"wrote tune.toml, tune_c.txt, tune.csv, tune.json{'' if a.no_plots else ', tune.png'} "
+          f"to {a.out}")
     return 0
 
 
@@ -413,6 +437,47 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="out/compare", type=_args.output_dir, help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
+    tu = sub.add_parser(
+        "tune",
+        help="traction-controller gains for a robot (a simulated gain sweep)",
+        description=_paragraphs(
+            "Build the tethered pull test of a robot described in the scenario format "
+            "(ROBOT: [robot], [motor], [timing], [sensors], [surface], optionally "
+            "[controller] with the tracker; e.g. robot2/pull), sweep the slip-velocity "
+            "controller's engagement_ratio, eta and smoothing on the lean batch engine, "
+            "and write the point with the largest steady pull whose slip and effort stay "
+            "within the bounds: tune.toml ([controller.slip_velocity]), tune_c.txt (C-ABI "
+            "fields), tune.csv, tune.json, tune.png (docs/control.md, tuning guide)."
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    tu.add_argument("robot", type=_args.scenario, help="robot description (.toml or shipped name)")
+    tu.add_argument(
+        "--surface-preset", choices=("carpet", "sand"), help="replace [surface] with a preset"
+    )
+    tu.add_argument(
+        "--surface-file",
+        type=_args.text_file,
+        help="a TOML file with [surface] (e.g. traction fit slip's magic_formula.toml)",
+    )
+    tu.add_argument(
+        "--seeds", type=_args.count(1, 64), default=4, help="seeded runs per point (default 4)"
+    )
+    tu.add_argument(
+        "--alpha-ratio",
+        type=_args.positive(1.0, ""),
+        default=0.45,
+        help="bound on the slip, x the tracker alone's (default 0.45)",
+    )
+    tu.add_argument(
+        "--effort-ratio",
+        type=_args.positive(100.0, ""),
+        default=2.0,
+        help="bound on the effort sum|du|, x the tracker alone's (default 2)",
+    )
+    tu.add_argument("--out", default="out/tune", type=_args.output_dir, help="output directory")
+    tu.add_argument("--no-plots", action="store_true", help="do not write tune.png")
+    tu.set_defaults(func=_cmd_tune)
     fl = sub.add_parser("faults", help="fault scenarios: sensor/actuator failures, a lifted wheel")
     fl.add_argument("--out", default="out/faults", type=_args.output_dir, help="output directory")
     fl.add_argument(

@@ -7,8 +7,8 @@
  * step: the voltage is finite and within +-wheel.voltage_limit.
  *
  * Case 0 runs every default (tr_pipeline_config_default: the traction controller
- * scaled from the wheel, the engagement slip 0.15 |omega_ref|, a 0.2 s low-pass on
- * nu): the replay also checks that it covers a traction loss handled by the traction
+ * scaled from the wheel, the engagement slip max(0.1 |omega_ref|, its floor), a
+ * low-pass on nu that cuts in 0.1 s and releases in 2 s): the replay also checks that it covers a traction loss handled by the traction
  * controller (the detector leaves grip and nu cuts at least half of the tracker's
  * torque). Case 2 is Table 2's explicit calibration, case 3 the defaults with peak
  * seeking.
@@ -32,13 +32,14 @@ static int configure(int which, tr_pipeline_config *cfg) {
         return -1;
     }
     switch (which) {
-    case 0: /* every default (traction scaled from the wheel, smoothing 0.2 s) */
+    case 0: /* every default (traction scaled from the wheel) */
         return 0;
     case 2: /* Table 2's calibration (experiment 5) */
         cfg->slip_velocity.slip_inertia = 1.0;
         cfg->slip_velocity.decay_rate = 0.2;
         cfg->slip_velocity.epsilon = 5.0;
         cfg->slip_velocity.smoothing = 0.1;
+        cfg->slip_velocity.release = 0.0;
         return 0;
     case 3: /* the defaults with peak seeking */
         cfg->slip_velocity.peak_seeking = 1;

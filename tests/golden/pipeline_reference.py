@@ -34,7 +34,8 @@ One step of length dt, in order:
    eps Js = 3(1 - e^-1) a*), a*_min the larger of one encoder count per sample and the
    slip at which the law's steepest slope 1.034 eta K u_max / a* is half the sampled
    loop's gain margin B(1 + p)/(1 - p) (1 + c)/(1 - c); low-passed nu_f = c nu_f +
-   (1 - c) nu, c = e^{-dt/T} (T = traction.smoothing; 0: nu_f = nu), phi = tau + nu_f
+   (1 - c) nu, c = e^{-dt/T} (T = traction.smoothing, traction.release while |nu| <
+   |nu_f|; smoothing 0: nu_f = nu), phi = tau + nu_f
    clipped at K*u_max, u = phi/K; a missing alpha holds the static nu (the low-pass runs
    on towards it) and never raises |phi| above its last valid value; peak seeking moves
    ln m by seek_rate dt clamp(e, +-1), e the elasticity of the load -d_hat against alpha
@@ -149,8 +150,9 @@ class Config:
     decay_rate: float = 0.0
     traction_epsilon: float = 0.0
     eta: float = 1.0
-    smoothing: float = 0.2  # low-pass time constant on nu [s]; 0 = the law as printed
-    engagement_ratio: float = 0.15
+    smoothing: float = 0.1  # low-pass time constant on nu [s]; 0 = the law as printed
+    release: float = 2.0  # ... while the cut |nu| shrinks [s]; 0 = smoothing
+    engagement_ratio: float = 0.1
     engagement_floor: float = 0.0
     peak_seeking: bool = False
     seek_rate: float = 0.3
@@ -712,7 +714,10 @@ class Traction:
             fl |= MISSING_SLIP
             nu = self.hold_nu
         if c.smoothing > 0.0:
-            coef = float(np.exp(-dt / c.smoothing))
+            release = c.release if c.release > 0.0 else c.smoothing
+            # A shrinking cut |nu| is followed with the release time constant.
+            t = release if abs(nu) < abs(self.nu_f) and release != c.smoothing else c.smoothing
+            coef = float(np.exp(-dt / t))
             self.nu_f = coef * self.nu_f + (1.0 - coef) * nu
             nu_out = self.nu_f
         else:
@@ -911,8 +916,8 @@ class Pipeline:
 # ------------------------------------------------------------------- scenario
 CASES = {
     # Case 0: every default (augmented filter, sliding-mode tracker, traction control on
-    # with its scales derived from the wheel: the engagement slip 0.15 |omega_ref|, a 0.2 s
-    # low-pass). The tether stalls the robot, the wheel loses grip (detector: losing
+    # with its scales derived from the wheel: the engagement slip max(0.1 |omega_ref|,
+    # 0.72 rad/s), a low-pass that cuts in 0.1 s and releases in 2 s). The tether stalls the robot, the wheel loses grip (detector: losing
     # traction) and the traction controller cuts the saturated tracker's torque, holding
     # the slip near the engagement slip (check_loss_handled).
     0: {},
@@ -929,7 +934,13 @@ CASES = {
     },
     # Case 2: the traction controller with Table 2's explicit calibration (experiment 5:
     # eps = 5, a = 0.2, Js = 1, a 0.1 s low-pass; scenarios/table2.toml).
-    2: {"slip_inertia": 1.0, "decay_rate": 0.2, "traction_epsilon": 5.0, "smoothing": 0.1},
+    2: {
+        "slip_inertia": 1.0,
+        "decay_rate": 0.2,
+        "traction_epsilon": 5.0,
+        "smoothing": 0.1,
+        "release": 0.0,
+    },
     # Case 3: the defaults with peak seeking (a short window and a fast rate, so that the
     # engagement slip moves within the 4 s run).
     3: {"peak_seeking": True, "seek_window": 0.3, "seek_rate": 2.0},
@@ -1107,9 +1118,9 @@ def summary(text: str) -> str:
 
 
 #: Where each case with a traction controller must hold the slip over its last 0.25 s
-#: [rad/s]: the defaults near the engagement slip 0.15 * 5 rad/s = 0.75 rad/s; Table 2's
-#: calibration at a few rad/s.
-HELD_SLIP = {0: (0.2 * 0.75, 2.0 * 0.75), 2: (1.0, 5.0)}
+#: [rad/s]: the defaults near their engagement slip (the floor, 0.72 rad/s, above
+#: 0.1 * 5 rad/s); Table 2's calibration at a few rad/s.
+HELD_SLIP = {0: (0.2 * 0.72, 2.0 * 0.72), 2: (1.0, 5.0)}
 
 
 def check_loss_handled(text: str, case: int = 0) -> str | None:

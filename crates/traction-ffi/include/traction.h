@@ -472,7 +472,7 @@ typedef struct tr_sliding_mode_config {
  * Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
  * scaled from the wheel (the engagement slip α_e = max(engagement_ratio |ω_ref|,
  * floor), a = 1/α_e, ε*J_s = 3(1 - e^-1)*α_e); Table 2's calibration sets slip_inertia
- * 1, decay_rate 0.2, epsilon 5, smoothing 0.1 (python/traction/scenarios/table2.toml).
+ * 1, decay_rate 0.2, epsilon 5, smoothing 0.1, release 0 (python/traction/scenarios/table2.toml).
  */
 typedef struct tr_slip_velocity_config {
   /**
@@ -494,11 +494,16 @@ typedef struct tr_slip_velocity_config {
   /**
    * Time constant of the first-order low-pass on ν before φ = τ + ν [s],
    * [0, 10]; 0 = the static law as printed, which limit-cycles at half the
-   * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.2.
+   * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
    */
   double smoothing;
   /**
-   * Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.15.
+   * Time constant of the low-pass while the cut |ν| shrinks [s], [0, 10]; 0 =
+   * smoothing (symmetric). Default 2.
+   */
+  double release;
+  /**
+   * Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.1.
    */
   double engagement_ratio;
   /**

@@ -389,7 +389,7 @@ pub struct tr_sliding_mode_config {
 /// Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
 /// scaled from the wheel (the engagement slip α_e = max(engagement_ratio |ω_ref|,
 /// floor), a = 1/α_e, ε*J_s = 3(1 - e^-1)*α_e); Table 2's calibration sets slip_inertia
-/// 1, decay_rate 0.2, epsilon 5, smoothing 0.1 (python/traction/scenarios/table2.toml).
+/// 1, decay_rate 0.2, epsilon 5, smoothing 0.1, release 0 (python/traction/scenarios/table2.toml).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct tr_slip_velocity_config {
@@ -403,9 +403,12 @@ pub struct tr_slip_velocity_config {
     pub eta: f64,
     /// Time constant of the first-order low-pass on ν before φ = τ + ν [s],
     /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the
-    /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.2.
+    /// sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
     pub smoothing: f64,
-    /// Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.15.
+    /// Time constant of the low-pass while the cut |ν| shrinks [s], [0, 10]; 0 =
+    /// smoothing (symmetric). Default 2.
+    pub release: f64,
+    /// Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.1.
     pub engagement_ratio: f64,
     /// Floor of α_e [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
     /// the sampled loop's stability). Default 0.
@@ -689,6 +692,7 @@ fn config_to_c(c: &PipelineConfig) -> tr_pipeline_config {
             epsilon: d(sv.epsilon),
             eta: d(sv.eta),
             smoothing: d(sv.smoothing),
+            release: d(sv.release),
             engagement_ratio: d(sv.engagement_ratio),
             engagement_floor: d(sv.engagement_floor),
             peak_seeking: sv.peak_seeking as u8,
@@ -820,6 +824,7 @@ fn config_from_c(c: &tr_pipeline_config) -> Result<PipelineConfig, &'static str>
             epsilon: r(sv.epsilon),
             eta: r(sv.eta),
             smoothing: r(sv.smoothing),
+            release: r(sv.release),
             engagement_ratio: r(sv.engagement_ratio),
             engagement_floor: r(sv.engagement_floor),
             peak_seeking: sv.peak_seeking != 0,
@@ -1359,9 +1364,12 @@ mod tests {
                 sv.eta,
                 sv.smoothing
             ),
-            (0.0, 0.0, 0.0, 1.0, 0.2)
+            (0.0, 0.0, 0.0, 1.0, 0.1)
         );
-        assert_eq!((sv.engagement_ratio, sv.engagement_floor), (0.15, 0.0));
+        assert_eq!(
+            (sv.release, sv.engagement_ratio, sv.engagement_floor),
+            (2.0, 0.1, 0.0)
+        );
         assert_eq!(
             (sv.peak_seeking, sv.seek_rate, sv.seek_window, sv.seek_range),
             (0, 0.3, 1.0, 4.0)

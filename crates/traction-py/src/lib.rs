@@ -425,7 +425,7 @@ fn vehicle_defaults() -> PyResult<String> {
 /// `sensing`: "simulated" (default) or "ideal". Raises ValueError naming the run and
 /// the field.
 #[pyfunction]
-#[pyo3(signature = (toml, seeds, epsilon=None, eta=None, duration=None, engine="lanes", tire="table", sensing="simulated", steady_window=2.0, engagement_ratio=None, smoothing=None))]
+#[pyo3(signature = (toml, seeds, epsilon=None, eta=None, duration=None, engine="lanes", tire="table", sensing="simulated", steady_window=2.0, engagement_ratio=None, smoothing=None, release=None))]
 #[allow(clippy::too_many_arguments)]
 fn lean_batch<'py>(
     py: Python<'py>,
@@ -440,6 +440,7 @@ fn lean_batch<'py>(
     steady_window: f64,
     engagement_ratio: Option<Vec<f64>>,
     smoothing: Option<Vec<f64>>,
+    release: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use traction_sim::lean::{self, Engine, LeanOptions, Sensing, TireEval};
     let bad = |what: &str, v: &str, allowed: &str| {
@@ -469,6 +470,7 @@ fn lean_batch<'py>(
         ("eta", &eta),
         ("engagement_ratio", &engagement_ratio),
         ("smoothing", &smoothing),
+        ("release", &release),
     ] {
         if let Some(v) = v {
             if v.len() != n {
@@ -504,6 +506,9 @@ fn lean_batch<'py>(
             }
             if let Some(e) = &smoothing {
                 s.controller.slip_velocity.smoothing = e[j];
+            }
+            if let Some(e) = &release {
+                s.controller.slip_velocity.release = e[j];
             }
             (s, seeds[j])
         })

@@ -40,10 +40,13 @@
 //! α* is the slip at which the controller takes over. The force of a tyre peaks at
 //! a slip ratio κ_p, i.e. at `α ≈ κ_p·|ω|` while the wheel rolls at about the
 //! reference speed, so the default scales α* with the reference,
-//! `α* = max(κ*·|ω_ref|, α*_min)` (`engagement_ratio` κ* = 0.15: the peak slip of
-//! a pneumatic tyre is 0.13–0.17 on wet and dry asphalt and concrete, Burckhardt's
-//! friction curves as tabulated by Kiencke & Nielsen, *Automotive Control Systems*,
-//! 2005). Its floor `α*_min` (`engagement_floor` = 0) is the larger of
+//! `α* = max(κ*·|ω_ref|, α*_min)`. `engagement_ratio` κ* = 0.1 sits below the peak
+//! slip of most surfaces (Burckhardt's friction curves, as tabulated by Kiencke &
+//! Nielsen, *Automotive Control Systems*, 2005, peak at κ ≈ 0.17 on dry asphalt, 0.16
+//! dry concrete, 0.13 wet asphalt, 0.06 snow; the shipped Magic Formulas: 0.2 robot 2's
+//! rubber on concrete, 0.44 carpet, 0.52 sand), so that the slip is held on the
+//! rising, stable side of the curve; docs/control.md has the sweep behind it. Its
+//! floor `α*_min` (`engagement_floor` = 0) is the larger of
 //! * the wheel's speed resolution, one encoder count per sample `2π/(N·T)`: a slip
 //!   the sensor cannot resolve cannot be controlled, and
 //! * the slip at which the law's steepest slope, `MAX_SLOPE·η·|τ|_max/α*`
@@ -100,6 +103,14 @@
 //! `(1 + c)/(1 − c)` (Jury's test; 20× for T_ν = 0.1 s at 100 Hz). Derivation and
 //! numbers: docs/control.md ("Sampled implementation").
 //!
+//! With `release` T_r > T_ν the filter follows a *shrinking* cut |ν| with `exp(−dt/T_r)`
+//! instead (cut fast, give the torque back slowly, as an automotive TCS does): a
+//! robot rocking on its load (a tether, a bump) makes α̂, and with it the static ν,
+//! oscillate; the slow release holds the cut through the oscillation instead of
+//! following it, which is most of the command's activity (docs/control.md, "What
+//! limits chatter"). Both directions have unit DC gain, so the equilibria and the
+//! neighbourhood are the static law's.
+//!
 //! While the slip is missing the filter keeps running towards the last valid ν
 //! (held), and `|φ|` is at most the last applied `|φ|` with a valid slip, so
 //! losing the estimate never raises the torque.
@@ -138,9 +149,10 @@ pub const SEEK_ENGAGED: Real = 0.1;
 
 /// Parameters of the slip-velocity traction controller.
 ///
-/// Defaults: the law scaled by the engagement slip α* = max(0.15·|ω_ref|, α*_min)
-/// (module docs), η = 1 (cancels the tracker), a 0.2 s low-pass on ν, no peak
-/// seeking. Table 2's calibration (ε = 5, a = 0.2, Ĵ_s = 1, 0.1 s) is set
+/// Defaults: the law scaled by the engagement slip α* = max(0.1·|ω_ref|, α*_min)
+/// (module docs), η = 1 (cancels the tracker), a low-pass on ν that cuts in 0.1 s and
+/// gives the torque back in 2 s, no peak seeking. Table 2's calibration (ε = 5,
+/// a = 0.2, Ĵ_s = 1, a symmetric 0.1 s low-pass: [`SlipVelocityParams::table2`]) is set
 /// explicitly in `python/traction/scenarios/table2.toml`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
@@ -167,11 +179,16 @@ pub struct SlipVelocityParams {
     pub eta: Real,
     /// Time constant T_ν of the first-order low-pass on ν before φ = τ + ν \[s\],
     /// [0, 10]; 0 = the static law as printed, which limit-cycles at half the sample
-    /// rate on a light wheel (module docs). Default 0.2 (Table 2: 0.1).
+    /// rate on a light wheel (module docs). Default 0.1 (Table 2's).
     pub smoothing: Real,
+    /// Release time constant T_r of the low-pass on ν \[s\], [0, 10]: the filter
+    /// follows a growing cut |ν| with `smoothing` T_ν and a shrinking one with T_r
+    /// (cut fast, give the torque back slowly; module docs); 0 = T_ν (symmetric).
+    /// Default 2 (Table 2: 0).
+    pub release: Real,
     /// Engagement slip ratio κ* [-], (0, 1]: the engagement slip is
     /// α* = max(κ*·|ω_ref|, α*_min), the slip at which 3w/ε = 1 (76 % of τ cut) with
-    /// the derived a and ε. Default 0.15 (a tyre's peak slip ratio, module docs).
+    /// the derived a and ε. Default 0.1 (below a tyre's peak slip ratio, module docs).
     pub engagement_ratio: Real,
     /// Floor α*_min of the engagement slip [rad/s], [0, 1000]; 0 = derived: the
     /// larger of one encoder count per sample 2π/(N·T) and the slip at which the
@@ -198,8 +215,9 @@ impl Default for SlipVelocityParams {
             decay_rate: 0.0,
             epsilon: 0.0,
             eta: 1.0,
-            smoothing: 0.2,
-            engagement_ratio: 0.15,
+            smoothing: 0.1,
+            release: 2.0,
+            engagement_ratio: 0.1,
             engagement_floor: 0.0,
             peak_seeking: false,
             seek_rate: 0.3,
@@ -222,6 +240,7 @@ impl SlipVelocityParams {
             epsilon: 5.0,
             eta: 1.0,
             smoothing: 0.1,
+            release: 0.0,
             ..Self::default()
         }
     }
@@ -242,6 +261,7 @@ impl SlipVelocityParams {
             0.0,
             MAX_SMOOTHING,
         )?;
+        check_range("slip_velocity.release", self.release, 0.0, MAX_SMOOTHING)?;
         check_range(
             "slip_velocity.engagement_ratio",
             self.engagement_ratio,
@@ -426,10 +446,13 @@ pub struct Smoothed {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Smoother {
     time_constant: Real,
+    release: Real,
     nu: Real,
     last_torque: Real,
     /// exp(−dt/T_ν), by step size.
     coeff: DtMemo<Real>,
+    /// exp(−dt/T_r), by step size.
+    release_coeff: DtMemo<Real>,
 }
 
 impl Smoother {
@@ -442,10 +465,27 @@ impl Smoother {
         check_range("smoothing", time_constant, 0.0, MAX_SMOOTHING)?;
         Ok(Smoother {
             time_constant,
+            release: time_constant,
             nu: 0.0,
             last_torque: 0.0,
             coeff: DtMemo::new(0.0),
+            release_coeff: DtMemo::new(0.0),
         })
+    }
+
+    /// A smoother whose low-pass follows a shrinking |ν| with the time constant
+    /// `release` T_r \[s\], [0, [`MAX_SMOOTHING`]] (0 = `time_constant`), a growing
+    /// one with `time_constant` T_ν.
+    ///
+    /// # Bad input
+    /// NaN/inf or out of range: an error naming `smoothing` or `release`.
+    pub fn with_release(time_constant: Real, release: Real) -> Result<Self, ConfigError> {
+        check_range("release", release, 0.0, MAX_SMOOTHING)?;
+        let mut s = Self::new(time_constant)?;
+        if release > 0.0 {
+            s.release = release;
+        }
+        Ok(s)
     }
 
     /// The time constant T_ν \[s\].
@@ -476,8 +516,13 @@ impl Smoother {
     ) -> Smoothed {
         let nu_f = if self.time_constant > 0.0 {
             if nu.is_finite() {
-                let tc = self.time_constant;
-                let c = self.coeff.get(dt.get(), |t| exp(-t / tc));
+                let c = if fabs(nu) < fabs(self.nu) && self.release != self.time_constant {
+                    let tr = self.release;
+                    self.release_coeff.get(dt.get(), |t| exp(-t / tr))
+                } else {
+                    let tc = self.time_constant;
+                    self.coeff.get(dt.get(), |t| exp(-t / tc))
+                };
                 self.nu = c * self.nu + (1.0 - c) * nu;
             }
             self.nu
@@ -567,7 +612,7 @@ impl TractionController {
             engagement: floor,
             held_nu: 0.0,
             held_w: 0.0,
-            smoother: Smoother::new(p.smoothing)?,
+            smoother: Smoother::with_release(p.smoothing, p.release)?,
             seeker: Seeker::default(),
             seek_coeffs: DtMemo::new((0.0, 0.0)),
         })
@@ -1278,7 +1323,7 @@ mod tests {
                     ..SlipVelocityParams::default()
                 };
                 let mut c = TractionController::new(&p, &wheel).unwrap();
-                let astar = 0.15 * fabs(omega_ref);
+                let astar = p.engagement_ratio * fabs(omega_ref);
                 assert!(astar > c.engagement_floor());
                 for x in [-3.0, -1.0, -0.3, 0.0, 0.2, 0.69, 1.0, 2.5, 10.0] {
                     let out = c.step(
@@ -1341,8 +1386,9 @@ mod tests {
             (Real::NAN, floor),
             (Real::INFINITY, floor),
             (1.0, floor),
-            (10.0, 1.5),
-            (-10.0, 1.5),
+            (10.0, 1.0),
+            (-10.0, 1.0),
+            (3.0, floor),
         ] {
             assert!(fabs(c.engagement_at(w) - want) < TOL, "ω_ref = {w}");
         }
@@ -1356,17 +1402,17 @@ mod tests {
         )
         .unwrap();
         assert_eq!(fixed.engagement_floor(), 0.05);
-        assert!(fabs(fixed.engagement_at(1.0) - 0.15) < TOL);
+        assert!(fabs(fixed.engagement_at(1.0) - 0.1) < TOL);
     }
 
     #[test]
     fn derived_floor_is_the_encoder_resolution_or_the_sampled_margin() {
-        // The thesis's wheel at 100 Hz, η = 1, 0.2 s: one count per sample is
+        // The thesis's wheel at 100 Hz, η = 1, 0.1 s: one count per sample is
         // 2π/(4096·0.01) = 0.153 rad/s; the margin B(1 + p)/(1 − p)·(1 + c)/(1 − c)
-        // = 0.2027·40.0, so the stability floor 1.034·1.404/(0.5·8.11) = 0.358 rad/s.
+        // = 0.2027·20.0, so the stability floor 1.034·1.404/(0.5·4.06) = 0.715 rad/s.
         let p = SlipVelocityParams::default();
         let m = sampled_gain_margin(&rig(), p.smoothing);
-        assert!(fabs(m - 0.2027 * 40.0) < 0.01, "margin {m}");
+        assert!(fabs(m - 0.2027 * 20.0) < 0.01, "margin {m}");
         let f = derived_engagement_floor(&p, &rig());
         assert!(fabs(f - MAX_SLOPE * 1.404 / (0.5 * m)) < 1e3 * TOL && f > 0.153);
         // Robot 2 at 200 Hz: the encoder's 0.397 rad/s dominates.
@@ -1486,10 +1532,10 @@ mod tests {
         let p = seeking();
         // Rising curve (the force still grows with slip): α* goes up, at most
         // seek_rate per second, and stops at the range.
-        let (m, step) = seek_on(|a| 500.0 + 200.0 * a, 4.0, p);
+        let (m, step) = seek_on(|a| 300.0 + 400.0 * a, 4.0, p);
         assert!(m > 1.5, "rising: m = {m}");
         assert!(step <= p.seek_rate * 0.005 * (1.0 + 1e-9), "step {step}");
-        let (m, _) = seek_on(|a| 500.0 + 200.0 * a, 60.0, p);
+        let (m, _) = seek_on(|a| 300.0 + 400.0 * a, 60.0, p);
         assert!(fabs(m - p.seek_range) < 1e-6, "range: m = {m}");
         // Falling curve (beyond the peak): α* goes down, to the floor at most.
         let (m, _) = seek_on(|a| 900.0 - 300.0 * a, 4.0, p);
@@ -1532,6 +1578,44 @@ mod tests {
         assert_eq!(run(&wavy, 4.0, Real::NAN), 1.0);
         // A missing slip holds it too.
         assert_eq!(run(&|_, _| Real::NAN, 4.0, -700.0), 1.0);
+    }
+
+    #[test]
+    fn the_cut_is_fast_and_the_release_slow() {
+        // A slip step up then down at constant τ: ν_f follows the growing cut with
+        // T_ν = 0.1 s and the shrinking one with T_r = 2 s (first-order lags).
+        let p = SlipVelocityParams {
+            engagement_floor: 1.0,
+            ..SlipVelocityParams::default()
+        };
+        let mut c = TractionController::new(&p, &rig()).unwrap();
+        let tau = 1.0;
+        let target = c.step(inp(5.0, tau), dt(DT)).nu_static;
+        let mut c = TractionController::new(&p, &rig()).unwrap();
+        let (ca, cr) = (exp(-DT / 0.1), exp(-DT / 2.0));
+        let mut out = Output::default();
+        for n in 1..=50 {
+            out = c.step(inp(5.0, tau), dt(DT));
+            let want = target * (1.0 - pow(ca, n));
+            assert!(fabs(out.nu - want) < 1e3 * TOL, "cut, step {n}");
+        }
+        let held = out.nu;
+        for n in 1..=50 {
+            out = c.step(inp(0.0, tau), dt(DT));
+            let want = held * pow(cr, n);
+            assert!(fabs(out.nu - want) < 1e3 * TOL, "release, step {n}");
+        }
+        // Symmetric when release = 0 (Table 2's).
+        let mut s =
+            TractionController::new(&SlipVelocityParams { release: 0.0, ..p }, &rig()).unwrap();
+        for _ in 0..50 {
+            s.step(inp(5.0, tau), dt(DT));
+        }
+        let held = s.smoothed_nu();
+        let o = s.step(inp(0.0, tau), dt(DT));
+        assert!(fabs(o.nu - held * ca) < 1e3 * TOL);
+        assert!(Smoother::with_release(0.1, -1.0).is_err());
+        assert!(Smoother::with_release(0.1, 11.0).is_err());
     }
 
     fn finite() -> impl Strategy<Value = Real> {

@@ -141,16 +141,23 @@ fn chatter(outs: &[PipelineOutput]) -> Real {
 fn defaults_scale_from_the_wheel_and_handle_a_loss_without_chatter() {
     let d = PipelineConfig::default();
     let sv = d.slip_velocity;
-    // Derived from the robot: Ĵ_s = the wheel's, a and ε from α* = 0.15·|ω_ref|.
+    // Derived from the robot: Ĵ_s = the wheel's, a and ε from α* = 0.1·|ω_ref| (at
+    // least its floor, 0.72 rad/s on this wheel at 100 Hz).
     assert_eq!(
         (sv.slip_inertia, sv.decay_rate, sv.epsilon),
         (0.0, 0.0, 0.0)
     );
-    assert_eq!((sv.engagement_ratio, sv.smoothing), (0.15, 0.2));
+    assert_eq!(
+        (sv.engagement_ratio, sv.smoothing, sv.release),
+        (0.1, 0.1, 2.0)
+    );
+    let wheel = crate::wheel::Wheel::new(&d.wheel).unwrap();
+    let astar = crate::control::traction::derived_engagement_floor(&sv, &wheel).max(0.5);
+    assert!(astar > 0.7 && astar < 0.75, "α* = {astar}");
     // Grip lost at 2 s: over the last 2 s of a 6 s run the default controller
-    // holds the slip steady near α* = 0.15·5 = 0.75 rad/s (without it the wheel
-    // spins up to the reference, 5 rad/s); the law as printed (no low-pass,
-    // Table 2's constants with Ĵ_s = 0.1) chatters at half the sample rate.
+    // holds the slip steady near α* (without it the wheel spins up to the
+    // reference, 5 rad/s); the law as printed (no low-pass, Table 2's constants
+    // with Ĵ_s = 0.1) chatters at half the sample rate.
     let outs = trace(d, 2.0, 600);
     let tail = &outs[400..];
     let du = chatter(tail);
@@ -163,7 +170,7 @@ fn defaults_scale_from_the_wheel_and_handle_a_loss_without_chatter() {
         .map(|o| o.traction_torque)
         .fold(Real::MIN, Real::max);
     assert!(
-        alpha_mean > 0.2 * 0.75 && alpha_max < 2.0 * 0.75,
+        alpha_mean > 0.2 * astar && alpha_max < 2.0 * astar,
         "slip held near α*: mean {alpha_mean}, max {alpha_max}"
     );
     assert!(nu_max < -0.1, "ν cuts the tracker: ν ≤ {nu_max}");
