@@ -119,8 +119,10 @@ def _cmd_tune(a: argparse.Namespace) -> int:
     print(tune.report(res))
     print(res.snippet(), end="")
     print(res.c_fields(), end="")
-    print(f"wrote tune.toml, tune_c.txt, tune.csv, tune.json{'' if a.no_plots else ', tune.png'} "
-          f"to {a.out}")
+    print(
+        f"wrote tune.toml, tune_c.txt, tune.csv, tune.json{'' if a.no_plots else ', tune.png'} "
+        f"to {a.out}"
+    )
     return 0
 
 
@@ -444,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Build the tethered pull test of a robot described in the scenario format "
             "(ROBOT: [robot], [motor], [timing], [sensors], [surface], optionally "
             "[controller] with the tracker; e.g. robot2/pull), sweep the slip-velocity "
-            "controller's engagement_ratio, eta and smoothing on the lean batch engine, "
+            "controller's engagement_ratio, eta, smoothing and release on the lean batch engine, "
             "and write the point with the largest steady pull whose slip and effort stay "
             "within the bounds: tune.toml ([controller.slip_velocity]), tune_c.txt (C-ABI "
             "fields), tune.csv, tune.json, tune.png (docs/control.md, tuning guide)."
@@ -461,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a TOML file with [surface] (e.g. traction fit slip's magic_formula.toml)",
     )
     tu.add_argument(
-        "--seeds", type=_args.count(1, 64), default=4, help="seeded runs per point (default 4)"
+        "--seeds", type=_args.count(1, 64), default=8, help="seeded runs per point (default 8)"
     )
     tu.add_argument(
         "--alpha-ratio",

@@ -21,8 +21,9 @@ from the robot:
   ``ω = 0.5·K·u_max/B`` (B = viscous + K·back-EMF);
 * 8 s long; the steady values are the last 2 s.
 
-Each gain point (engagement slip ratio κ*, robust gain η, low-pass T_ν of
-``[controller.slip_velocity]``; the scales a, ε, Ĵ_s stay derived from the wheel)
+Each gain point (engagement slip ratio κ*, robust gain η, low-pass T_ν and its
+release T_r of ``[controller.slip_velocity]``; the scales a, ε, Ĵ_s stay derived from
+the wheel)
 runs ``--seeds`` seeded runs on the lean batch engine (``traction._native.lean_batch``),
 as does the tracker alone (``traction = "none"``). A point is *feasible* when, on the
 seed means, the slip over the last 2 s is at most ``--alpha-ratio`` (default 0.45) × the
@@ -54,6 +55,7 @@ from traction._api import ScenarioError, load_scenario
 __all__ = [
     "ETA",
     "RATIOS",
+    "RELEASE",
     "SMOOTHING",
     "Point",
     "TuneResult",
@@ -69,11 +71,13 @@ RATIOS = (0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 0.75, 1.0)
 ETA = (0.7, 0.85, 1.0, 1.2)
 #: Low-pass time constants T_ν swept [s].
 SMOOTHING = (0.1, 0.2, 0.4, 0.8)
+#: Release time constants T_r swept [s] (0: symmetric, T_r = T_ν).
+RELEASE = (0.0, 1.0, 2.0)
 #: The drive wheels' weight is reached at this tether stretch [m] (a built tether).
 TETHER_REACH = 0.2
 G = 9.80665
 #: The slip-velocity fields a tuned point sets.
-TUNED = ("engagement_ratio", "eta", "smoothing")
+TUNED = ("engagement_ratio", "eta", "smoothing", "release")
 
 
 @dataclass
@@ -83,6 +87,7 @@ class Point:
     engagement_ratio: float
     eta: float
     smoothing: float
+    release: float
     alpha: float
     alpha_std: float
     pull: float
@@ -169,7 +174,9 @@ def robot_rig(robot: str | Path, surface: str | None = None) -> tuple[dict, dict
             try:
                 over = _toml.loads(p.read_text(encoding="utf-8"))
             except (OSError, UnicodeDecodeError, ValueError) as err:
-                raise ScenarioError(f"--surface {surface}: cannot read a TOML file: {err}") from None
+                raise ScenarioError(
+                    f"--surface {surface}: cannot read a TOML file: {err}"
+                ) from None
             if not isinstance(over.get("surface"), dict):
                 raise ScenarioError(
                     f"--surface {surface}: no [surface] table (allowed: carpet, sand, or a "
@@ -256,12 +263,13 @@ def sweep(
     ratios: Sequence[float] = RATIOS,
     etas: Sequence[float] = ETA,
     smoothing: Sequence[float] = SMOOTHING,
+    release: Sequence[float] = RELEASE,
 ) -> tuple[dict, list[Point]]:
     """The tracker alone and every gain point of the grid (seed means)."""
     off = evaluate(doc, seeds, [dict.fromkeys(TUNED, 1.0)], traction="none")[0]
     grid = [
-        {"engagement_ratio": k, "eta": e, "smoothing": t}
-        for k, e, t in itertools.product(ratios, etas, smoothing)
+        {"engagement_ratio": k, "eta": e, "smoothing": t, "release": r}
+        for k, e, t, r in itertools.product(ratios, etas, smoothing, release)
     ]
     ms = evaluate(doc, seeds, grid)
     return off, [Point(**g, **m) for g, m in zip(grid, ms, strict=True)]
@@ -270,7 +278,7 @@ def sweep(
 def tune(
     robot: str | Path,
     out: Path,
-    seeds: int = 4,
+    seeds: int = 8,
     surface: str | None = None,
     alpha_ratio: float = 0.45,
     effort_ratio: float = 2.0,
@@ -341,45 +349,69 @@ def _figure(res: TuneResult, path: Path) -> Path:
     c = np.array([p.alpha / off["alpha"] for p in pts])
     sc = ax[0].scatter(x, y, c=c, cmap="viridis", s=22, vmin=0, vmax=1)
     feas = np.array([p.feasible for p in pts])
-    ax[0].scatter(x[feas], y[feas], facecolors="none", edgecolors="k", s=60, lw=0.8,
-                  label="feasible")
-    ax[0].axvline(res.limits["effort_ratio"], color="tab:red", ls="--", lw=0.8,
-                  label="effort bound")
+    ax[0].scatter(
+        x[feas], y[feas], facecolors="none", edgecolors="k", s=60, lw=0.8, label="feasible"
+    )
+    ax[0].axvline(
+        res.limits["effort_ratio"], color="tab:red", ls="--", lw=0.8, label="effort bound"
+    )
     ax[0].axhline(off["pull"], color="gray", ls=":", lw=1, label="tracker alone")
     ax[0].scatter([1.0], [off["pull"]], marker="s", color="gray", s=50)
     if res.best is not None:
         b = res.best
-        ax[0].scatter([b.effort / off["effort"]], [b.pull], marker="*", color="tab:red",
-                      s=220, zorder=5, label="chosen")
+        ax[0].scatter(
+            [b.effort / off["effort"]],
+            [b.pull],
+            marker="*",
+            color="tab:red",
+            s=220,
+            zorder=5,
+            label="chosen",
+        )
     fig.colorbar(sc, ax=ax[0], label="slip / tracker alone's [-]")
     ax[0].set_xlabel("effort Σ|Δu| / tracker alone's [-]")
     ax[0].set_ylabel("steady pull (last 2 s) [N]")
     ax[0].set_title("every gain point (seed means)")
     ax[0].legend(fontsize=8, loc="lower right")
-    # The chosen η (or η = 1): pull over (κ*, T_ν), infeasible points crossed.
+    # The chosen η and T_r (or the defaults): pull over (κ*, T_ν), infeasible crossed.
     eta = res.best.eta if res.best is not None else 1.0
+    rel = res.best.release if res.best is not None else 2.0
     ks = sorted({p.engagement_ratio for p in pts})
     ts = sorted({p.smoothing for p in pts})
     grid = np.full((len(ts), len(ks)), np.nan)
-    for p in pts:
-        if p.eta == eta:
-            grid[ts.index(p.smoothing), ks.index(p.engagement_ratio)] = p.pull
+    mine = [p for p in pts if p.eta == eta and p.release == rel]
+    for p in mine:
+        grid[ts.index(p.smoothing), ks.index(p.engagement_ratio)] = p.pull
     im = ax[1].imshow(grid, origin="lower", aspect="auto", cmap="magma")
-    for p in pts:
-        if p.eta == eta and not p.feasible:
-            ax[1].text(ks.index(p.engagement_ratio), ts.index(p.smoothing), "×",
-                       ha="center", va="center", color="w", fontsize=11)
+    for p in mine:
+        if not p.feasible:
+            ax[1].text(
+                ks.index(p.engagement_ratio),
+                ts.index(p.smoothing),
+                "×",
+                ha="center",
+                va="center",
+                color="w",
+                fontsize=11,
+            )
     if res.best is not None:
-        ax[1].scatter([ks.index(res.best.engagement_ratio)], [ts.index(res.best.smoothing)],
-                      marker="*", color="tab:cyan", s=220)
+        ax[1].scatter(
+            [ks.index(res.best.engagement_ratio)],
+            [ts.index(res.best.smoothing)],
+            marker="*",
+            color="tab:cyan",
+            s=220,
+        )
     ax[1].set_xticks(range(len(ks)), [f"{k:g}" for k in ks])
     ax[1].set_yticks(range(len(ts)), [f"{t:g}" for t in ts])
     ax[1].set_xlabel("engagement slip ratio κ* [-]")
     ax[1].set_ylabel("low-pass on ν, T_ν [s]")
-    ax[1].set_title(f"steady pull at η = {eta:g} (× = outside the bounds)")
+    ax[1].set_title(f"steady pull at η = {eta:g}, T_r = {rel:g} s (× = outside the bounds)")
     fig.colorbar(im, ax=ax[1], label="steady pull [N]")
-    fig.suptitle(f"traction tune {res.source}: tracker alone {off['pull']:.1f} N, "
-                 f"slip {off['alpha']:.2f} rad/s, effort {off['effort']:.0f} V")
+    fig.suptitle(
+        f"traction tune {res.source}: tracker alone {off['pull']:.1f} N, "
+        f"slip {off['alpha']:.2f} rad/s, effort {off['effort']:.0f} V"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -409,7 +441,7 @@ def report(res: TuneResult) -> str:
         b = res.best
         lines.append(
             f"  chosen: engagement_ratio {b.engagement_ratio:g}, eta {b.eta:g}, smoothing "
-            f"{b.smoothing:g} s: pull {b.pull:.2f} ± {b.pull_std:.2f} N, slip "
+            f"{b.smoothing:g} s, release {b.release:g} s: pull {b.pull:.2f} ± {b.pull_std:.2f} N, slip "
             f"{b.alpha:.2f} rad/s ({b.alpha / off['alpha']:.2f} x), effort {b.effort:.1f} V "
             f"({b.effort / off['effort']:.2f} x)"
         )

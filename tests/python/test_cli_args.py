@@ -29,6 +29,7 @@ VALID = {
     "sim": ["sim", "carpet"],
     "table2": ["table2"],
     "compare": ["compare"],
+    "tune": ["tune", "robot2/pull"],
     "faults": ["faults"],
     "analyze": ["analyze", "{log}", "--robot", "{robot}"],
     "fit": ["fit", "slip", "{slip}"],
