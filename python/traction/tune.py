@@ -120,10 +120,11 @@ class TuneResult:
         if self.best is None:
             return "# no feasible point: see tune.csv\n"
         b = self.best
+        off = self.off
         head = (
             f"# traction tune {self.source}: steady pull {b.pull:.2f} N (tracker alone "
-            f"{self.off['pull']:.2f} N), slip {b.alpha:.2f} rad/s ({b.alpha / self.off['alpha']:.2f} "
-            f"x alone), effort {b.effort:.1f} V ({b.effort / self.off['effort']:.2f} x alone), "
+            f"{off['pull']:.2f} N), slip {b.alpha:.2f} rad/s ({b.alpha / off['alpha']:.2f} "
+            f"x alone), effort {b.effort:.1f} V ({b.effort / off['effort']:.2f} x alone), "
             f"{self.seeds} seeds\n"
         )
         return head + _toml.dumps({"controller": {"slip_velocity": b.fields()}})
@@ -441,8 +442,8 @@ def report(res: TuneResult) -> str:
         b = res.best
         lines.append(
             f"  chosen: engagement_ratio {b.engagement_ratio:g}, eta {b.eta:g}, smoothing "
-            f"{b.smoothing:g} s, release {b.release:g} s: pull {b.pull:.2f} ± {b.pull_std:.2f} N, slip "
-            f"{b.alpha:.2f} rad/s ({b.alpha / off['alpha']:.2f} x), effort {b.effort:.1f} V "
-            f"({b.effort / off['effort']:.2f} x)"
+            f"{b.smoothing:g} s, release {b.release:g} s: pull {b.pull:.2f} ± "
+            f"{b.pull_std:.2f} N, slip {b.alpha:.2f} rad/s ({b.alpha / off['alpha']:.2f} x), "
+            f"effort {b.effort:.1f} V ({b.effort / off['effort']:.2f} x)"
         )
     return "\n".join(lines)

@@ -917,9 +917,10 @@ class Pipeline:
 CASES = {
     # Case 0: every default (augmented filter, sliding-mode tracker, traction control on
     # with its scales derived from the wheel: the engagement slip max(0.1 |omega_ref|,
-    # 0.72 rad/s), a low-pass that cuts in 0.1 s and releases in 2 s). The tether stalls the robot, the wheel loses grip (detector: losing
-    # traction) and the traction controller cuts the saturated tracker's torque, holding
-    # the slip near the engagement slip (check_loss_handled).
+    # 0.72 rad/s), a low-pass that cuts in 0.1 s and releases in 2 s). The tether stalls
+    # the robot, the wheel loses grip (detector: losing traction) and the traction
+    # controller cuts the saturated tracker's torque, holding the slip near the
+    # engagement slip (check_loss_handled).
     0: {},
     # Case 1: the thesis's estimation experiment: modified filter, output-feedback
     # tracker, traction controller off; a 12-bit counter that wraps every revolution,
