@@ -1032,8 +1032,8 @@ fn guarded(f: impl FnOnce() -> tr_status) -> tr_status {
 
 /// Fill `cfg` with the documented defaults (the thesis's rig: 0.05 m wheel,
 /// 4096 counts/rev, 12 V gearmotor, 100 Hz, augmented filter, sliding-mode
-/// tracker, the slip-velocity traction controller with Table 2 experiment 5's
-/// gains as the Table 2 reproduction runs them: slip_inertia 1, smoothing 0.1 s).
+/// tracker, the slip-velocity traction controller with its slip scale derived from
+/// the wheel: set `wheel` to your robot's and the controller follows).
 ///
 /// # Safety
 /// `cfg` is NULL or points to writable memory for one `tr_pipeline_config`.
