@@ -120,6 +120,13 @@ fn config(u: &mut Unstructured) -> Result<tr_pipeline_config> {
     maybe!(slip_velocity.epsilon);
     maybe!(slip_velocity.eta);
     maybe!(slip_velocity.smoothing);
+    maybe!(slip_velocity.release);
+    maybe!(slip_velocity.engagement_ratio);
+    maybe!(slip_velocity.engagement_floor);
+    c.slip_velocity.peak_seeking = flag(u, c.slip_velocity.peak_seeking)?;
+    maybe!(slip_velocity.seek_rate);
+    maybe!(slip_velocity.seek_window);
+    maybe!(slip_velocity.seek_range);
     maybe!(slip_ratio.min_rim_speed);
     maybe!(slip_ratio.lambda_target);
     maybe!(slip_ratio.boundary_layer);
@@ -361,6 +368,13 @@ fn to_rust(c: &tr_pipeline_config) -> PipelineConfig {
     p.slip_velocity.epsilon = sv.epsilon;
     p.slip_velocity.eta = sv.eta;
     p.slip_velocity.smoothing = sv.smoothing;
+    p.slip_velocity.release = sv.release;
+    p.slip_velocity.engagement_ratio = sv.engagement_ratio;
+    p.slip_velocity.engagement_floor = sv.engagement_floor;
+    p.slip_velocity.peak_seeking = sv.peak_seeking != 0;
+    p.slip_velocity.seek_rate = sv.seek_rate;
+    p.slip_velocity.seek_window = sv.seek_window;
+    p.slip_velocity.seek_range = sv.seek_range;
     let sr = &c.slip_ratio;
     p.slip_ratio.min_rim_speed = sr.min_rim_speed;
     p.slip_ratio.lambda_target = sr.lambda_target;
