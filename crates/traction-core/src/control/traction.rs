@@ -26,7 +26,9 @@
 //!   is a transcription slip (eq. 48 and 50 use `−` again). All analysis here uses
 //!   `α̇ = −(B/J)α + (1/J)(1 − g(α))φ`.
 //! * **Ĵ_s.** `w`'s inertia is the controller's slip scale, a tuning parameter
-//!   (DESIGN.md 3.8), kept apart from the plant's inertia.
+//!   (DESIGN.md 3.8), kept apart from the plant's inertia: only ε·Ĵ_s matters, and
+//!   the derived law below does not depend on it (by default Ĵ_s = the wheel's Ĵ,
+//!   which only scales the diagnostic w).
 //!
 //! ## The scale from the robot: the engagement slip α*
 //! `w` enters eq. 49 only through `3w/ε = 3α(1 − e^{−a|α|})/(ε·Ĵ_s)`: only `ε·Ĵ_s`
@@ -51,7 +53,8 @@
 //!   the sensor cannot resolve cannot be controlled, and
 //! * the slip at which the law's steepest slope, `MAX_SLOPE·η·|τ|_max/α*`
 //!   ([`MAX_SLOPE`]), uses half ([`MARGIN_SHARE`]) of the sampled loop's gain
-//!   margin ([`sampled_gain_margin`], next section): the floor never chatters.
+//!   margin ([`sampled_gain_margin`], next section): at the floor the linearised
+//!   sampled loop keeps a gain margin of 2.
 //!
 //! Setting `slip_inertia`, `decay_rate` and `epsilon` (all three > 0) gives the
 //! law as printed with those constants (Table 2's calibration,
@@ -123,6 +126,7 @@ use crate::{Dt, Real};
 
 /// `3(1 − e^{−1})`: with `a = 1/α*` and `ε·Ĵ_s = ENGAGEMENT_LAYER·α*` the argument of
 /// eq. 49 is `3w/ε = x(1 − e^{−|x|})/(1 − e^{−1})`, `x = α/α*` (1 at `α = α*`).
+#[allow(clippy::excessive_precision)] // f64's digits; f32 rounds them
 pub const ENGAGEMENT_LAYER: Real = 1.896_361_676_485_673;
 
 /// An upper bound of `max_x sech²(f(x))·f′(x)`, `f(x) = x(1 − e^{−|x|})/(1 − e^{−1})`

@@ -4,7 +4,6 @@
 extern crate std;
 use super::*;
 use crate::control::traction::SlipVelocityParams;
-use crate::detect::TractionState;
 use crate::flags::*;
 use crate::math::{fabs, floor};
 use crate::{ConfigError, Real};

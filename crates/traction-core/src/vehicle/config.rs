@@ -104,21 +104,21 @@ pub struct VehicleParams {
     /// right, left, right, left.
     pub sides: [Side; MAX_WHEELS],
     /// Geometric track b: the lateral distance between the left and right wheels'
-    /// contact points [m], (0, 100]. Default 0.5. The contact point of wheel i moves
+    /// contact points \[m\], (0, 100]. Default 0.5. The contact point of wheel i moves
     /// forward at v − ψ̇·y_i (rigid body, y_i = ±b/2): its slip α_i = ω_i −
     /// (v − ψ̇·y_i)/r_i, so a skid-steer turn's skid is slip.
     pub track_width: Real,
-    /// Effective track b_eff [m]: ψ̇ = (r·ω_right − r·ω_left)/b_eff for a vehicle
+    /// Effective track b_eff \[m\]: ψ̇ = (r·ω_right − r·ω_left)/b_eff for a vehicle
     /// turning in grip; 0 = `track_width` (a differential drive). [track_width,
     /// 20·track_width] for a skid steer (`traction fit track` measures it). It gives
     /// the slip a turn is *expected* to need, −y_i·ψ̇·(b_eff/b − 1)/r_i, which the
     /// detector does not report as a traction loss. Default 0.
     pub effective_track: Real,
-    /// Standard deviation of b_eff [m], [0, 100]: b_eff moves with the surface and the
+    /// Standard deviation of b_eff \[m\], [0, 100]: b_eff moves with the surface and the
     /// load; a wheel's speed read as the vehicle's in a turn is uncertain by
     /// |ψ̇|·σ/2. 0 = a quarter of b_eff − b (none for a differential drive). Default 0.
     pub effective_track_std: Real,
-    /// How late the wheel speeds are [s], [0, 2]: a speed received now is the wheel's
+    /// How late the wheel speeds are \[s\], [0, 2]: a speed received now is the wheel's
     /// speed `wheel_latency` ago (a drive that averages over its report interval, a
     /// bus); compensated with the IMU's integrated acceleration. `traction fit track`
     /// measures it against the gyro. Default 0.
@@ -151,7 +151,7 @@ pub struct VehicleParams {
     /// How long [`crate::flags::ACCEL_FAULT`] stays raised after each alarm \[s\],
     /// (0, 600]. Default 1.
     pub fault_hold: Real,
-    /// Where the IMU is [m]: x forward, y left, z up from the vehicle's reference point
+    /// Where the IMU is \[m\]: x forward, y left, z up from the vehicle's reference point
     /// (midway between the wheels' contact lines, at the axles' height), each in
     /// [−100, 100]. Its specific force includes ω̇ × r + ω × (ω × r) (a body that
     /// pitches on its suspension moves an IMU 0.4 m above the axles by metres per

@@ -118,9 +118,9 @@ pub struct VehicleOutput {
     pub acceleration: Real,
     /// ψ̇ in use [rad/s] (the gyro's, or the wheels').
     pub yaw_rate: Real,
-    /// Roll [rad] (`ThreeAxis`).
+    /// Roll \[rad\] (`ThreeAxis`).
     pub roll: Real,
-    /// Pitch, nose down positive (REP-103) [rad] (`ThreeAxis`).
+    /// Pitch, nose down positive (REP-103) \[rad\] (`ThreeAxis`).
     pub pitch: Real,
     /// Bit i: wheel i's speed updated v̂ in this step.
     pub wheel_updates: u32,
