@@ -26,6 +26,7 @@ unary!(tan, tan, tanf, "Tangent.");
 unary!(sqrt, sqrt, sqrtf, "Square root.");
 unary!(fabs, fabs, fabsf, "Absolute value.");
 unary!(floor, floor, floorf, "Largest integer not greater than x.");
+unary!(ln, log, logf, "Natural logarithm.");
 
 unary!(
     exp,

@@ -615,20 +615,22 @@ typedef struct tr_sliding_mode_config {
 } tr_sliding_mode_config;
 
 /**
- * Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: the defaults
- * are the Table 2 reproduction's (python/traction/scenarios/table2.toml, experiment 5).
+ * Slip-velocity traction controller (`cfg.slip_velocity`), eq. 37–51: by default
+ * scaled from the wheel (the engagement slip α_e = max(engagement_ratio |ω_ref|,
+ * floor), a = 1/α_e, ε*J_s = 3(1 - e^-1)*α_e); Table 2's calibration sets slip_inertia
+ * 1, decay_rate 0.2, epsilon 5, smoothing 0.1, release 0 (python/traction/scenarios/table2.toml).
  */
 typedef struct tr_slip_velocity_config {
   /**
-   * Slip-scaling inertia J_s [kg*m^2], (0, 1e3]. Default 1.
+   * Slip-scaling inertia J_s [kg*m^2], [0, 1e3]; 0 = wheel.inertia. Default 0.
    */
   double slip_inertia;
   /**
-   * Decay rate a of g = exp(-a|α|) [s/rad], (0, 1e3]. Default 0.2.
+   * Decay rate a of g = exp(-a|α|) [s/rad], [0, 1e3]; 0 = 1/α_e. Default 0.
    */
   double decay_rate;
   /**
-   * Boundary layer ε [rad/(s*kg*m^2)], (0, 1e6]. Default 5.
+   * Boundary layer ε [rad/(s*kg*m^2)], [0, 1e6]; 0 = 3(1 - e^-1)*α_e/J_s. Default 0.
    */
   double epsilon;
   /**
@@ -641,6 +643,37 @@ typedef struct tr_slip_velocity_config {
    * sample rate on a light wheel (J = 1e-3 kg*m^2 at 100 Hz). Default 0.1.
    */
   double smoothing;
+  /**
+   * Time constant of the low-pass while the cut |ν| shrinks [s], [0, 10]; 0 =
+   * smoothing (symmetric). Default 2.
+   */
+  double release;
+  /**
+   * Engagement slip ratio κ* [-], (0, 1]: α_e = max(κ*|ω_ref|, floor). Default 0.1.
+   */
+  double engagement_ratio;
+  /**
+   * Floor of α_e [rad/s], [0, 1e3]; 0 = derived (one encoder count per sample, or
+   * the sampled loop's stability). Default 0.
+   */
+  double engagement_floor;
+  /**
+   * Non-zero: peak seeking (α_e adapted on the slope of d̂ against α̂). Default 0.
+   */
+  uint8_t peak_seeking;
+  /**
+   * Peak seeking's largest rate of ln α_e [1/s], (0, 100]. Default 0.3.
+   */
+  double seek_rate;
+  /**
+   * Peak seeking's averaging window [s], [0.01, 100]. Default 1.
+   */
+  double seek_window;
+  /**
+   * Peak seeking's range: α_e within [1/range, range] x its derived value [-],
+   * [1, 1e3]. Default 4.
+   */
+  double seek_range;
 } tr_slip_velocity_config;
 
 /**
@@ -1379,8 +1412,8 @@ const char *tr_flag_name(uint32_t flag);
 /**
  * Fill `cfg` with the documented defaults (the thesis's rig: 0.05 m wheel,
  * 4096 counts/rev, 12 V gearmotor, 100 Hz, augmented filter, sliding-mode
- * tracker, the slip-velocity traction controller with Table 2 experiment 5's
- * gains as the Table 2 reproduction runs them: slip_inertia 1, smoothing 0.1 s).
+ * tracker, the slip-velocity traction controller with its slip scale derived from
+ * the wheel: set `wheel` to your robot's and the controller follows).
  *
  * # Safety
  * `cfg` is NULL or points to writable memory for one `tr_pipeline_config`.

@@ -98,6 +98,7 @@ pub enum Value {
 // ==================================================================================
 pub mod core_api {
     use super::{Row, Set, Value};
+    use traction_core::control::traction::SlipVelocityParams;
     use traction_core::estimate::kalman::FilterVariant;
     use traction_core::pipeline::{
         Pipeline, PipelineConfig, PipelineInput, PipelineOutput, Position, TrackerKind,
@@ -124,9 +125,20 @@ pub mod core_api {
                 cfg.voltage_source = VoltageSource::Measured;
                 cfg.traction = TractionKind::None;
             }
+            // Case 2: Table 2's calibration of the traction controller.
+            (Set::Golden, 2) => cfg.slip_velocity = SlipVelocityParams::table2(),
+            // Case 3: the defaults with peak seeking (a short window, a fast rate).
+            (Set::Golden, 3) => {
+                cfg.slip_velocity.peak_seeking = true;
+                cfg.slip_velocity.seek_window = 0.3;
+                cfg.slip_velocity.seek_rate = 2.0;
+            }
             // The Table 2 rig (traction-bench `pipeline::config(table2.toml)`,
-            // which `record_inputs` checks is the default with this one change).
-            (Set::Recording, 0 | 1) => cfg.sliding_mode.disturbance_bound = 1.0,
+            // which `record_inputs` checks is the default with these changes).
+            (Set::Recording, 0 | 1) => {
+                cfg.sliding_mode.disturbance_bound = 1.0;
+                cfg.slip_velocity = SlipVelocityParams::table2();
+            }
             _ => return None,
         }
         Pipeline::new(cfg).ok()
@@ -265,7 +277,7 @@ pub fn replay<W: Write>(
     out: &mut W,
     mut step: impl FnMut(&mut core_api::Wheel, &core_api::Input, Real) -> [Value; 16],
 ) -> Result<(), &'static str> {
-    let mut wheels: [Option<core_api::Wheel>; 2] = [None, None];
+    let mut wheels: [Option<core_api::Wheel>; 4] = [None, None, None, None];
     let mut digest = Digest::new();
     print_header(out, name, rows.len()).map_err(|_| "print")?;
     for r in rows {

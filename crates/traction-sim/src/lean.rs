@@ -1237,7 +1237,19 @@ mod tests {
         ))
         .unwrap();
         modified.estimator.filter.variant = FilterVariant::Modified;
+        // Robot 2 with the traction controller at its defaults (the law scaled from
+        // the wheel), and with peak seeking.
+        let mut robot2 = Scenario::from_toml(include_str!(
+            "../../../python/traction/scenarios/robot2/pull.toml"
+        ))
+        .unwrap();
+        robot2.timing.duration = 5.0;
+        robot2.controller.traction = traction_core::pipeline::TractionKind::SlipVelocity;
+        let mut seeking = robot2.clone();
+        seeking.controller.slip_velocity.peak_seeking = true;
         vec![
+            ("robot2 defaults", robot2),
+            ("robot2 peak seeking", seeking),
             ("table2", table2()),
             ("table2 slip-ratio", ratio),
             ("table2 4 s", short),
@@ -1337,6 +1349,8 @@ mod tests {
                     ("max_v_over_r", a.max_v_over_r, b.max_v_over_r, 1.0),
                     ("alpha_ss right", a.alpha_ss[0], b.alpha_ss[0], 1.0),
                     ("alpha_ss left", a.alpha_ss[1], b.alpha_ss[1], 1.0),
+                    ("effort_tv right", a.effort_tv[0], b.effort_tv[0], 100.0),
+                    ("effort_tv left", a.effort_tv[1], b.effort_tv[1], 100.0),
                     (
                         "alpha_ss_true right",
                         a.alpha_ss_true[0],

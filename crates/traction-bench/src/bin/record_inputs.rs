@@ -10,6 +10,7 @@
 //! exits with status 1 if `pipeline::config(table2.toml)` is not that.
 use traction_bench::pipeline::{config, record, scenario, Workload};
 use traction_core::control::smc::SlidingModeParams;
+use traction_core::control::traction::SlipVelocityParams;
 use traction_core::pipeline::{PipelineConfig, Position};
 
 fn main() {
@@ -27,12 +28,13 @@ fn main() {
             disturbance_bound: 1.0,
             ..d.sliding_mode
         },
+        slip_velocity: SlipVelocityParams::table2(),
         ..d
     };
     if config(&scenario(workload)) != m4 {
         eprintln!(
             "record_inputs: the Table 2 rig's pipeline configuration is no longer the default \
-             with sliding_mode.disturbance_bound = 1: update traction_m4::core_api::wheel"
+             with sliding_mode.disturbance_bound = 1 and Table 2's slip_velocity: update traction_m4::core_api::wheel"
         );
         std::process::exit(1);
     }

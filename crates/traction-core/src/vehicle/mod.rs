@@ -405,6 +405,12 @@ impl Vehicle {
         &self.last
     }
 
+    /// The wheels' pipelines (configured order): their controllers' state, e.g.
+    /// [`Pipeline::traction_engagement`].
+    pub fn pipelines(&self) -> &[Pipeline] {
+        &self.pipes[..self.n]
+    }
+
     /// The longest step \[s\]: the smallest of the wheels' `max_dt`.
     pub fn max_dt(&self) -> Real {
         self.max_dt
