@@ -35,6 +35,8 @@ lock:
 	$(PY) -m pip install -q "uv==$(UV_VERSION)"
 	$(VENV)/bin/uv pip compile pyproject.toml --extra dev --extra logs --extra cluster --universal \
 	  --python-version 3.10 --generate-hashes --upgrade -o requirements.lock
+	$(VENV)/bin/uv pip compile pyproject.toml --extra bench -c requirements.lock --universal \
+	  --python-version 3.10 --generate-hashes -o requirements-bench.lock
 
 demo: setup
 	$(PY) -m traction demo --out $(OUT)/demo
@@ -84,7 +86,7 @@ test-python: setup
 	$(PY) -m pytest -q tests/python
 
 bench: setup
-	$(PY) -m pip install -q "filterpy>=1.4" "mujoco>=3,<4.1"
+	$(PY) -m pip install -q --require-hashes -r requirements-bench.lock  # filterpy, MuJoCo: the yardsticks
 	$(PY) benchmarks/bench.py --out docs/benchmarks.md
 	$(PY) scripts/m4.py bench --out docs/benchmarks_m4.md --page docs/benchmarks.md
 

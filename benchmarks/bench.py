@@ -777,7 +777,8 @@ def render_pipeline(p: dict) -> list[str]:
             "step short (a table-driven exp, Cephes' tanh, the sliding-mode tracker's "
             "saturation shortcuts, coefficients memoised per step size, finiteness as one "
             "comparison) were deleted (issue 12 §4): the embedded target, a Cortex-M4F in "
-            "f32, stays within its budget without them (docs/benchmarks_m4.md), and x86 "
+            "f32, was within its budget without them (docs/benchmarks_m4.md: its budget "
+            "today), and x86 "
             "has no such budget. What remains is the arithmetic of the laws, libm's exp and "
             "tanh, the state's loads and stores, and the register copies of the "
             "two-operand SSE2 encoding (the x86-64-v3 row).",

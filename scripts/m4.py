@@ -685,7 +685,7 @@ def bench_variant(key, label, patches, f32, rec: Path, golden: list[dict]) -> di
         res["rodata"] = fp.get(".rodata", 0) - em.get(".rodata", 0)
         res["data"] = fp.get(".data", 0) - em.get(".data", 0)
         res["symbols"] = top_symbols(bins / "m4-footprint")
-        sets = [("golden", 800)]
+        sets = [("golden", len(golden))]
         if m4_rec is not None:
             sets += [("tethered", 2 * RECORDING_STEPS), ("free", 2 * RECORDING_STEPS)]
         windows, stdout = count_instructions(bins / "m4-golden", sets)
@@ -792,6 +792,7 @@ def render(results: list[dict], version: str, sens: list | None = None) -> str:
     date = _dt.date.today().isoformat()
     base = next((r for r in results if r["key"] == "f32" and "error" not in r), None)
     per_ms = CLOCK_HZ / LOOP_HZ
+    n_golden = len(golden_rows())
     lines = [
         "# Benchmarks on the embedded target: Cortex-M4F",
         "",
@@ -817,7 +818,9 @@ def render(results: list[dict], version: str, sens: list | None = None) -> str:
         "minus an empty bracket (the markers' own instructions): the call and the step, "
         "nothing else. Per step, so the largest step is known, not only the mean. Replayed: "
         "the golden vectors (case 0: every default; case 1: modified filter, output feedback, "
-        "measured voltage, no traction controller; 400 steps each, with jittered and bad "
+        "measured voltage, no traction controller; case 2: Table 2's calibration of the "
+        "traction controller; case 3: the defaults with peak seeking; 400 steps each (the "
+        "tables show cases 0 and 1; the largest step is over all four), with jittered and bad "
         f"`dt`, missing samples, an encoder jump) and {RECORDING_STEPS} steps × 2 wheels of "
         "the closed loops of the x86 bench (`tethered`, `free`: traction-bench "
         "`record_inputs`), the mean taken over steps "
@@ -933,7 +936,8 @@ def render(results: list[dict], version: str, sens: list | None = None) -> str:
         if "error" in r:
             continue
         g = (
-            f"{800 - r['golden_failed']}/800 steps within, largest error {r['golden_worst']:.1e}"
+            f"{n_golden - r['golden_failed']}/{n_golden} steps within, "
+            f"largest error {r['golden_worst']:.1e}"
             if not r["golden_failed"]
             else f"**{r['golden_failed']} steps outside**"
         )
@@ -989,7 +993,7 @@ def render(results: list[dict], version: str, sens: list | None = None) -> str:
                     "Steps that compute a steady-state filter gain (a measurement interval "
                     "the gain cache does not hold): "
                     + ", ".join(f"{k} {v}" for k, v in rs.items())
-                    + f" (of 800 golden and {2 * RECORDING_STEPS} per recording).",
+                    + f" (of {n_golden} golden and {2 * RECORDING_STEPS} per recording).",
                 ]
     lines += ["", *deletions(results), ""]
     lines += tolerance_section(base, sens)
@@ -1104,7 +1108,7 @@ def deletions(results: list[dict]) -> list[str]:
         x = base.get("x86", {})
         rows.append(
             (
-                "after the deletion (this page)",
+                "now (this page: after the deletion, and what came since)",
                 {
                     **{
                         k: (round(m[k]["mean"]), m[k]["max"])
@@ -1164,6 +1168,18 @@ def deletions(results: list[dict]) -> list[str]:
         "Not deleted: the speed filter's two-interval gain cache (the steady-state gain for "
         "an interval it holds, instead of a Riccati solve: 644 M4 instructions) is not a "
         "hand-tuned kernel of arithmetic, and its removal was not measured.",
+        "",
+        "Since the deletion: the detector's derived thresholds (grip statistics, three "
+        "low-passes), issue 14's traction controller (its engagement slip, the release "
+        "low-pass, peak seeking in golden case 3) and the split of the step into measure "
+        "and complete (for the vehicle) added the difference between the last two rows of "
+        "the first table. The largest step is again a step with a new `dt`; restoring the "
+        "deleted kernels would not shorten it (`DtMemo` skips only a repeated `dt`, the "
+        "shortcuts are exact skips on saturated steps). What would: quantising `dt` for "
+        "the coefficients and the gain cache (a fixed-rate loop computes them once), "
+        "libm's software `sqrtf`/`fmaxf` replaced by the FPU's VSQRT and a compare "
+        "(a hand kernel the rule would have to justify). Open: the criterion is not met on "
+        "that step today.",
     ]
     return lines
 
@@ -1305,11 +1321,22 @@ def summary(results: list[dict], md: Path) -> list[str]:
         f"{m['tethered']['mean']:.0f} / {m['free']['mean']:.0f}**{x86}, largest step "
         f"**{m['worst']['max']}**; flash **{base['flash']:,} bytes**, RAM **{base['wheel_bytes']} "
         f"bytes per wheel**. A 1 kHz loop of {WHEELS} wheels on a 100 MHz M4F at CPI {CPI:g}: "
-        f"**{100 * share:.1f} %** of the loop. The core's hand-written kernels and "
+        f"**{100 * share:.1f} %** of the loop"
+        + (
+            ", within the 25 % criterion. "
+            if share <= 0.25
+            else (
+                f", **over** the 25 % criterion on that step (a new `dt`: the speed filter's "
+                f"Riccati solve and every coefficient's exp; the closed loops' mean steps take "
+                f"{100 * budget(m['tethered']['mean'])[1]:.1f} / "
+                f"{100 * budget(m['free']['mean'])[1]:.1f} %). "
+            )
+        )
+        + "The core's hand-written kernels and "
         "shortcuts (the table exp, the Cephes tanh, the sliding-mode shortcuts, `DtMemo`, "
         "`all_finite`) were deleted when the measurement showed the M4 within the budget "
-        "without them (the figures above are after the deletion); what went, why, and what "
-        f"it cost on x86: [{md.name}]({md.name}).",
+        "without them (23.4 % then); what went, why, what it cost on x86, and what has "
+        f"grown since: [{md.name}]({md.name}).",
         "",
     ]
 
