@@ -257,6 +257,9 @@ def level(f, yaw=0.0) -> Rotation:
     return Rotation.from_euler("ZYX", [yaw, pitch, roll])
 
 
+INITIAL_WINDOW = 0.5  # [s]: the attitude starts from the mean specific force over it
+
+
 class Attitude:
     def __init__(self, p: AttitudeParams):
         self.p = p
@@ -265,6 +268,8 @@ class Attitude:
         self.set_mount(p.mount_roll, p.mount_pitch)
         self.R = Rotation.identity()
         self.initialised = False
+        self.init_sum = np.zeros(3)
+        self.init_time = 0.0
         self.bias = np.zeros(3)
         self.var0 = p.gyro_bias_initial**2
         self.bias_var = self.var0
@@ -313,9 +318,17 @@ class Attitude:
             flags |= FLAG_BITS["calibrating"]
         rate = None if gyro is None else self.mount.apply(gyro - self.bias)
         f_b = None if accel is None else self.mount.apply(accel)
+        initialising = False
         if not self.initialised and f_b is not None:
-            self.R = level(f_b)
-            self.initialised = True
+            # roll and pitch of the mean specific force so far, the yaw kept
+            c = plausible(x["comp"], ACCEL_LIMIT)
+            c = np.zeros(3) if c is None else c
+            self.init_sum = self.init_sum + (f_b - c) * dt
+            self.init_time += dt
+            self.R = level(self.init_sum, self.R.as_euler("ZYX")[0])
+            initialising = True
+            if self.init_time >= INITIAL_WINDOW:
+                self.initialised = True
         weight = 0.0
         q = np.asarray(x["orientation"], dtype=float)  # x, y, z, w
         if np.any(np.isnan(q)):
@@ -333,7 +346,7 @@ class Attitude:
                 flags |= FLAG_BITS["missing_measurement"]
             if rate is not None:
                 self.R = self.R * Rotation.from_rotvec(rate * dt)
-            if f_b is not None:
+            if f_b is not None and not initialising:
                 weight = self.correct(f_b, x["comp"], band, dt, stationary, gyro is not None)
                 margins.note("attitude.weight", self.last_dev, self.last_3sig, where)
         yaw, pitch, roll = self.R.as_euler("ZYX")

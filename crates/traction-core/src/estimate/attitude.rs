@@ -139,6 +139,13 @@ pub enum MountSource {
     Stationary = 1,
 }
 
+/// The attitude starts from the mean specific force of its first samples over this
+/// long \[s\] (roll and pitch; yaw from the gyro), not from one: a single sample of a
+/// vibrating or moving robot is off by tenths of a radian (the BorealTC Husky's
+/// first samples: −0.39 rad of roll, +0.54 of pitch), which k_P ≈ 0.1 rad/s would take
+/// tens of seconds to remove.
+pub const INITIAL_WINDOW: Real = 0.5;
+
 /// Parameters of [`Attitude`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
@@ -300,6 +307,9 @@ pub struct AttitudeOutput {
     pub quiet: bool,
     /// Quiet and the caller's standstill: use for zero-velocity updates.
     pub stationary: bool,
+    /// Still in the initial window ([`INITIAL_WINDOW`]): roll and pitch are the mean
+    /// specific force's so far, not yet a filtered attitude.
+    pub initialising: bool,
     /// The mount roll in use \[rad\].
     pub mount_roll: Real,
     /// The mount pitch in use \[rad\].
@@ -529,6 +539,9 @@ pub struct Attitude {
     /// R_WB, (w, x, y, z).
     q: Quat,
     initialised: bool,
+    /// ∫f_B dt and its time over the initial window.
+    init_sum: [Real; 3],
+    init_time: Real,
     bias: [Real; 3],
     bias_var: Real,
     bias_var0: Real,
@@ -587,6 +600,8 @@ impl Attitude {
             mount_pitch: p.mount_pitch,
             q: [1.0, 0.0, 0.0, 0.0],
             initialised: false,
+            init_sum: [0.0; 3],
+            init_time: 0.0,
             bias: [0.0; 3],
             bias_var: var0,
             bias_var0: var0,
@@ -677,11 +692,24 @@ impl Attitude {
             )
         });
         let f_b = accel.map(|f| mul(&self.mount, f));
+        // The initial window: roll and pitch of the mean specific force so far (yaw
+        // kept), no correction (INITIAL_WINDOW).
+        let mut initialising = false;
         if !self.initialised {
             if let Some(f) = f_b {
-                let (roll, pitch) = tilt_of(f);
-                self.q = qeuler(roll, pitch, 0.0);
-                self.initialised = true;
+                // Less the known kinematic acceleration, as the correction does.
+                let c = plausible(input.accel_compensation, ACCEL_LIMIT).unwrap_or([0.0; 3]);
+                for ((s, fi), ci) in self.init_sum.iter_mut().zip(f).zip(c) {
+                    *s += (fi - ci) * h;
+                }
+                self.init_time += h;
+                let (roll, pitch) = tilt_of(self.init_sum);
+                let (_, _, yaw) = euler(self.q);
+                self.q = qeuler(roll, pitch, yaw);
+                initialising = true;
+                if self.init_time >= INITIAL_WINDOW {
+                    self.initialised = true;
+                }
             }
         }
 
@@ -700,7 +728,7 @@ impl Attitude {
                 if let Some(w) = rate {
                     self.q = qmul(self.q, qexp([w[0] * h, w[1] * h, w[2] * h]));
                 }
-                if let Some(f) = f_b {
+                if let (Some(f), false) = (f_b, initialising) {
                     weight = self.correct(
                         f,
                         input.accel_compensation,
@@ -778,6 +806,7 @@ impl Attitude {
             accel_weight: weight,
             quiet: det.quiet,
             stationary,
+            initialising,
             mount_roll: self.mount_roll,
             mount_pitch: self.mount_pitch,
             flags,
@@ -932,10 +961,13 @@ pub(crate) mod tests {
             ..Default::default()
         };
         let mut a = Attitude::new(&p).unwrap();
-        a.step(
-            AttitudeInput::imu([0.0; 3], f_at_rest(0.0, 0.0), false),
-            dt(0.01),
-        );
+        // Level over the initial window (INITIAL_WINDOW).
+        for _ in 0..50 {
+            a.step(
+                AttitudeInput::imu([0.0; 3], f_at_rest(0.0, 0.0), false),
+                dt(0.01),
+            );
+        }
         let h = 0.02;
         let mut o = AttitudeOutput::default();
         for k in 1..=250 {

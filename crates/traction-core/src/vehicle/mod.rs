@@ -563,7 +563,13 @@ impl Vehicle {
         );
         // 3. Prediction, with the vibration the IMU shows now.
         let lever = self.lever_arm(att.rate_body, att.flags & flags::MISSING_GYRO == 0, h);
-        let a_x = att.forward_accel().unwrap_or(Real::NAN) - lever[0];
+        // Until the attitude is initialised its tilt is a mean of few samples: a_x is
+        // not used (v̂ from the wheels alone).
+        let a_x = if att.initialising {
+            Real::NAN
+        } else {
+            att.forward_accel().unwrap_or(Real::NAN) - lever[0]
+        };
         let motion_noise = self.measure_vibration(a_x, att.stationary, h);
         let predicted = self.velocity.step(
             VelocityInput {
