@@ -16,9 +16,10 @@ imports or calls the Rust code. Where it can, it computes them another way:
   Joseph form (I - K H) P (I - K H)^T + K R K^T, not the scalar closed forms.
 
 One step of the wiring the engineer will build (docs/estimation.md section 3), in order:
-attitude.step(imu) -> velocity.step(a_x or NaN, stationary) -> velocity.update_speed(wheel 1),
-update_speed(wheel 2), update_external(ext) for the columns present ->
-velocity.update_zero_velocity() if the attitude output is ``stationary`` ->
+attitude.step(imu) -> velocity.step(a_x or NaN, stationary, bias noise ``bn``) ->
+velocity.update_speed(wheel 1), update_speed(wheel 2), update_external(ext) for the columns
+present -> velocity.reopen_bias() where ``reopen`` is 1 (the caller's reopening, case 1:
+flag only) -> velocity.update_zero_velocity() if the attitude output is ``stationary`` ->
 velocity.output().
 
 Usage::
@@ -461,10 +462,12 @@ class Velocity:
         self.rejected = 0
         self.flags = 0
 
-    def step(self, a, h, stationary=False):
+    def step(self, a, h, stationary=False, bias_noise=math.nan):
         p = self.p
         self.record()
-        qb = p.bias_random_walk**2
+        # the bias's random walk plus the caller's (independent) one; NaN, <= 0 = none
+        extra = bias_noise if bias_noise > 0 and bias_noise <= REAL_MAX else 0.0
+        qb = p.bias_random_walk**2 + extra
         if abs(a) <= ACCEL_LIMIT:
             nm = 0.0 if stationary else p.motion_accel_noise
             var_a = (p.accel_noise**2 + nm**2) * noise_bandwidth(p.accel_bandwidth, h)
@@ -532,8 +535,17 @@ class Velocity:
             self.flags |= FLAG_BITS["sensor_disagree"]
             self.g = [0.0, 0.0]
             if p.reopen_bias:
-                self.P[1, 1] = max(self.P[1, 1], p.initial_bias_std**2)
-                self.P[0, 0] = max(self.P[0, 0], nu * nu)
+                self.reopen(nu)
+
+    def reopen(self, nu):
+        self.P[1, 1] = max(self.P[1, 1], self.p.initial_bias_std**2)
+        self.P[0, 0] = max(self.P[0, 0], nu * nu)
+
+    def reopen_bias(self):
+        """The caller's reopening (after a flag-only alarm): with the step's last speed
+        or external innovation."""
+        self.reopen(self.last[0])
+        self.cap()
 
     def cap(self):
         p = self.p
@@ -583,7 +595,9 @@ class Velocity:
 
 
 # ------------------------------------------------------------------ scenario
-INPUTS = "case k dt gx gy gz fx fy fz ox oy oz ow cx cy cz standstill s1 r1 s2 r2 se re".split()
+INPUTS = (
+    "case k dt gx gy gz fx fy fz ox oy oz ow cx cy cz standstill s1 r1 s2 r2 se re bn reopen"
+).split()
 OUTPUTS = (
     "roll pitch yaw qx qy qz qw ax ay az wx wy wz yaw_rate euler_yaw_rate bgx bgy bgz bg_std "
     "accel_weight quiet stationary mount_roll mount_pitch att_flags v v_std b b_std innovation "
@@ -661,6 +675,10 @@ def scenario(case: int) -> list[dict]:
             orient = list((R * mount).as_quat())  # R_WS = R_WB R_BS
         if k == 211:
             orient = [0.0, 0.0, 0.0, 1.3]
+        # the vehicle's extra bias noise while turning, sigma_h^2 |yaw rate| (sigma_h =
+        # the bias prior); and, in case 1 (flag only), the caller reopening the bias once
+        bn = 0.5**2 * yaw_rate if yaw_rate > 0 else math.nan
+        reopen = int(case == 1 and k == 180)
         rows.append(
             {
                 "case": case,
@@ -686,6 +704,8 @@ def scenario(case: int) -> list[dict]:
                 "r2": r2,
                 "se": se,
                 "re": re,
+                "bn": bn,
+                "reopen": reopen,
             }
         )
     return rows
@@ -708,7 +728,10 @@ def run(rows: list[dict], margins: Margins) -> list[dict]:
         }
         a = att.step(x, r["dt"], margins, where)
         vel.step(
-            math.nan if a["_forward"] is None else a["_forward"], r["dt"], bool(a["stationary"])
+            math.nan if a["_forward"] is None else a["_forward"],
+            r["dt"],
+            bool(a["stationary"]),
+            r["bn"],
         )
         for kind, z, var in (("speed", "s1", "r1"), ("speed", "s2", "r2"), ("ext", "se", "re")):
             if r[z] is None:
@@ -716,6 +739,8 @@ def run(rows: list[dict], margins: Margins) -> list[dict]:
                 r[z] = float(vel.x[0] + 2.5 * math.sqrt(vel.P[0, 0] + r[var]))
             if not (math.isnan(r[z]) and math.isnan(r[var])):
                 vel.update(kind, r[z], r[var], margins, where)
+        if r["reopen"]:
+            vel.reopen_bias()
         if a["stationary"]:
             vel.update("zero", 0.0, p_vel.zupt_std**2, margins, where)
         o = {k: v for k, v in a.items() if not k.startswith("_")}
@@ -734,7 +759,7 @@ def generate() -> tuple[str, Margins]:
         outs = run(rows, margins)
         for r, o in zip(rows, outs, strict=True):
             line = [
-                repr(float(r[c])) if c not in ("case", "k", "standstill") else str(r[c])
+                repr(float(r[c])) if c not in ("case", "k", "standstill", "reopen") else str(r[c])
                 for c in INPUTS
             ]
             for c in OUTPUTS:
@@ -783,6 +808,7 @@ def compare(old: str, new: str, rel: float) -> list[str]:
         "case",
         "k",
         "standstill",
+        "reopen",
         "quiet",
         "stationary",
         "decision",

@@ -5,10 +5,10 @@
 //!
 //! Wiring of one step (as the reference's `run` and docs/estimation.md §3):
 //! attitude.step → velocity.step(a_x, or NaN when the accelerometer was missing;
-//! `stationary` from the attitude output) →
+//! `stationary` from the attitude output; `bias_noise` = bn) →
 //! update_speed(s1, r1), update_speed(s2, r2), update_external(se, re) for each pair
-//! that is not (NaN, NaN) → update_zero_velocity() when the attitude output is
-//! `stationary` → velocity.output().
+//! that is not (NaN, NaN) → reopen_bias() where `reopen` = 1 → update_zero_velocity()
+//! when the attitude output is `stationary` → velocity.output().
 //!
 //! Tolerance: |got − want| ≤ tol·max(|want|, scale of the column) with tol = 1e-12 in
 //! f64 (the two implementations differ by rounding only: measured worst 5e-14, in the
@@ -162,6 +162,7 @@ fn blocks_replay_the_numpy_reference() {
                 accel: a.forward_accel().unwrap_or(Real::NAN),
                 stationary: a.stationary,
                 motion_noise: Real::NAN,
+                bias_noise: r("bn"),
             },
             dt,
         );
@@ -174,6 +175,9 @@ fn blocks_replay_the_numpy_reference() {
                     vel.update_external(z, var);
                 }
             }
+        }
+        if num("reopen") != 0.0 {
+            vel.reopen_bias();
         }
         if a.stationary {
             vel.update_zero_velocity();

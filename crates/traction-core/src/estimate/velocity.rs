@@ -7,7 +7,8 @@
 //! x = [v, b]ᵀ, v̇ = a_x − b + n_a, ḃ = n_b (a random walk): a_x is the sample the
 //! attitude block gives (or a single-axis accelerometer's), held over the interval it
 //! ends (zero-order hold), n_a the sample's noise, n_b of intensity σ_b²
-//! (`bias_random_walk`). b is the *effective* forward bias: the sensor's own plus the
+//! (`bias_random_walk`; plus the caller's [`VelocityInput::bias_noise`] over a step,
+//! another independent random walk). b is the *effective* forward bias: the sensor's own plus the
 //! gravity the attitude filter leaves in a_x (g·δθ, which dominates it: docs §2.3).
 //!
 //! # Prediction over dt = h (exact for this model, any h)
@@ -223,6 +224,10 @@ pub struct VelocityInput {
     /// [`crate::vehicle`]) used instead of `motion_accel_noise` while moving; NaN =
     /// the parameter.
     pub motion_noise: Real,
+    /// Extra random-walk intensity of the bias over this step [(m/s²)²/s], added to
+    /// σ_b² (the vehicle's: an accelerometer bias taken as tilt turns with the yaw,
+    /// docs §3.2); NaN or ≤ 0 = none.
+    pub bias_noise: Real,
 }
 
 impl VelocityInput {
@@ -232,6 +237,7 @@ impl VelocityInput {
             accel,
             stationary: false,
             motion_noise: Real::NAN,
+            bias_noise: Real::NAN,
         }
     }
 }
@@ -384,7 +390,13 @@ impl Velocity {
         self.used = 0;
         self.rejected = 0;
         self.flags = 0;
-        let qb = self.p.bias_random_walk * self.p.bias_random_walk;
+        // σ_b² plus the caller's extra intensity (a sum of independent random walks).
+        let extra = if input.bias_noise > 0.0 && input.bias_noise <= Real::MAX {
+            input.bias_noise
+        } else {
+            0.0
+        };
+        let qb = self.p.bias_random_walk * self.p.bias_random_walk + extra;
         let a = input.accel;
         if fabs(a) <= ACCEL_LIMIT {
             let nm = if input.stationary {
@@ -616,15 +628,48 @@ impl Velocity {
             self.g_pos = 0.0;
             self.g_neg = 0.0;
             if self.p.on_disagree == DisagreeAction::ReopenBias {
-                let prior = self.p.initial_bias_std * self.p.initial_bias_std;
-                if self.p22 < prior {
-                    self.p22 = prior;
-                }
-                if self.p11 < nu * nu {
-                    self.p11 = nu * nu;
-                }
+                self.reopen(nu);
             }
         }
+    }
+
+    /// Reopen the state as [`DisagreeAction::ReopenBias`] does on an alarm (module
+    /// docs): P₂₂ ← max(P₂₂, `initial_bias_std`²), P₁₁ ← max(P₁₁, ν²) with ν this
+    /// step's last speed or external innovation (0 without one). For a caller that
+    /// runs the filter with [`DisagreeAction::Flag`] and decides itself what a
+    /// disagreement means ([`crate::vehicle`]: an accelerometer fault, not a slip
+    /// every wheel shares).
+    ///
+    /// # Bad input
+    /// None possible (no argument).
+    pub fn reopen_bias(&mut self) {
+        let nu = self.last.innovation;
+        self.reopen(nu);
+        self.cap();
+    }
+
+    fn reopen(&mut self, nu: Real) {
+        let prior = self.p.initial_bias_std * self.p.initial_bias_std;
+        if self.p22 < prior {
+            self.p22 = prior;
+        }
+        if self.p11 < nu * nu {
+            self.p11 = nu * nu;
+        }
+    }
+
+    /// What a speed measured `delay` ago would be predicted as, without updating
+    /// ([`Self::update_speed_delayed`]'s prediction): (v̂ − A + b̂·d, H P Hᵀ) [m/s],
+    /// [(m/s)²]. The caller's own test of one wheel against v̂ (its NIS is
+    /// (z − first)²/(second + R)).
+    ///
+    /// # Bad input
+    /// A non-finite argument gives a non-finite prediction (the caller's test fails).
+    pub fn predict_delayed(&self, delay: Real, accel_integral: Real) -> (Real, Real) {
+        let d = delay;
+        let c1 = self.p11 + d * self.p12;
+        let c2 = self.p12 + d * self.p22;
+        (self.v - accel_integral + self.b * d, c1 + d * c2)
     }
 
     /// Keep P symmetric positive semi-definite and bounded, and |v̂| ≤ max_speed.
@@ -869,6 +914,7 @@ mod tests {
                     accel: b_true + 0.03 * rng.normal(),
                     stationary: true,
                     motion_noise: Real::NAN,
+                    bias_noise: Real::NAN,
                 },
                 dt(h),
             );
@@ -992,6 +1038,71 @@ mod tests {
                 worst_after < 0.3 * (delay + wheel_period) + 5.0 * r_std,
                 "{worst_after}"
             );
+        }
+    }
+
+    /// `reopen_bias` called by the caller after a flag-only alarm is the same state as
+    /// the `ReopenBias` policy's own (the same innovation's ν², the bias prior); the
+    /// extra bias noise is σ_b² + q: the same filter as one with that random walk.
+    #[test]
+    fn reopen_by_the_caller_and_extra_bias_noise() {
+        let flag = VelocityParams {
+            on_disagree: DisagreeAction::Flag,
+            ..Default::default()
+        };
+        let mut a = Velocity::new(&VelocityParams::default()).unwrap();
+        let mut b = Velocity::new(&flag).unwrap();
+        let mut alarms = 0;
+        for k in 0..40 {
+            let z = if k < 20 { 0.0 } else { 0.3 };
+            for f in [&mut a, &mut b] {
+                f.step(VelocityInput::moving(0.0), dt(0.01));
+                f.update_speed(z, 1e-4);
+            }
+            let (oa, ob) = (a.output(), b.output());
+            assert_eq!(oa.flags, ob.flags);
+            if ob.flags & SENSOR_DISAGREE != 0 {
+                alarms += 1;
+                assert_ne!(oa.bias_std, ob.bias_std);
+                b.reopen_bias();
+            }
+            assert_eq!(a, Velocity { p: a.p, ..b }, "{k}");
+        }
+        assert!(alarms > 0);
+        // The prediction the caller tests a wheel against is the delayed update's.
+        let (pred, var) = a.predict_delayed(0.1, 0.02);
+        let mut tmp = a;
+        let inn = tmp.update_speed_delayed(pred + 0.01, 1e-4, 0.1, 0.02);
+        assert!((inn.innovation - 0.01).abs() < 1e-12);
+        assert!((inn.variance - var - 1e-4).abs() < 1e-12);
+        let q = 0.02;
+        let wide = VelocityParams {
+            bias_random_walk: sqrt(flag.bias_random_walk * flag.bias_random_walk + q),
+            ..flag
+        };
+        let (mut c, mut d) = (Velocity::new(&flag).unwrap(), Velocity::new(&wide).unwrap());
+        for k in 0..50 {
+            let a_x = if k == 7 { Real::NAN } else { 0.1 };
+            let input = VelocityInput {
+                bias_noise: q,
+                ..VelocityInput::moving(a_x)
+            };
+            c.step(input, dt(0.02));
+            d.step(VelocityInput::moving(a_x), dt(0.02));
+            let (oc, od) = (c.update_speed(0.05, 4e-4), d.update_speed(0.05, 4e-4));
+            assert!((oc.nis - od.nis).abs() <= 1e-9 * od.nis.max(1.0), "{k}");
+            assert!((c.output().bias_std - d.output().bias_std).abs() < 1e-9);
+        }
+        // NaN, negative and infinite are none.
+        for bad in [Real::NAN, -1.0, Real::INFINITY] {
+            let (mut e, mut f) = (Velocity::new(&flag).unwrap(), Velocity::new(&flag).unwrap());
+            let input = VelocityInput {
+                bias_noise: bad,
+                ..VelocityInput::moving(0.1)
+            };
+            e.step(input, dt(0.02));
+            f.step(VelocityInput::moving(0.1), dt(0.02));
+            assert_eq!(e, f);
         }
     }
 
@@ -1129,7 +1240,7 @@ mod tests {
             for o in ops {
                 let i = match o {
                     Op::Step(a, dt) => {
-                        f.step(VelocityInput { accel: a, stationary: a > 0.0, motion_noise: Real::NAN }, dt);
+                        f.step(VelocityInput { accel: a, stationary: a > 0.0, motion_noise: Real::NAN, bias_noise: Real::NAN }, dt);
                         Innovation::default()
                     }
                     Op::Speed(z, r) => f.update_speed(z, r),

@@ -54,7 +54,9 @@ pub use config::{
 };
 
 use crate::estimate::attitude::{Attitude, AttitudeInput};
-use crate::estimate::velocity::{GateDecision, Velocity, VelocityInput};
+use crate::estimate::velocity::{
+    DisagreeAction, GateDecision, Velocity, VelocityInput, VelocityParams,
+};
 use crate::flags;
 use crate::math::fabs;
 use crate::pipeline::{
@@ -245,6 +247,19 @@ impl History {
     }
 }
 
+/// What [`Vehicle::update_from_wheels`] did (bit i: wheel i).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct WheelUpdates {
+    /// The wheels whose speed updated v̂.
+    updates: u32,
+    /// A grip wheel's speed was used (accepted or down-weighted).
+    grip_used: bool,
+    /// The grip wheels whose speed was offered to the velocity filter.
+    offered: u32,
+    /// Those whose own speed was beyond the gate (before the update).
+    beyond: u32,
+}
+
 /// Per-wheel fault diagnosis state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct WheelWatch {
@@ -273,6 +288,12 @@ struct WheelWatch {
     anchor_var: Real,
     /// The turn's part (b_eff's uncertainty) [(m/s)²]: it cancels in a left-right mean.
     anchor_turn_var: Real,
+    /// Out of grip by the vehicle's judgement although its detector still says grip:
+    /// the velocity filter alarmed on an update of the grip wheels that its gate
+    /// rejected, and this wheel's own speed was beyond the gate (a slip every grip
+    /// wheel shares, docs §3.2). Not used as a grip wheel until its speed agrees with
+    /// v̂ again (within the gate) or its detector leaves grip.
+    slipping: bool,
 }
 
 /// The vehicle-level estimator (module docs).
@@ -296,6 +317,9 @@ pub struct Vehicle {
     fault_voltage: [Real; MAX_WHEELS],
     watch: [WheelWatch; MAX_WHEELS],
     accel_fault_left: Real,
+    /// Time left \[s\] in which a second alarm on a used grip update is an
+    /// accelerometer fault (the first one started it).
+    disagree_left: Real,
     compensation: [Real; 3],
     /// The last a_x [m/s²] (NaN: none or standing).
     last_accel: Real,
@@ -323,7 +347,13 @@ impl Vehicle {
         let b_eff = v.check()?;
         let n = v.wheel_count as usize;
         let attitude = Attitude::new(&cfg.attitude)?;
-        let velocity = Velocity::new(&cfg.velocity)?;
+        // The velocity filter only flags a disagreement: the vehicle decides whether it
+        // is an accelerometer fault (then reopens the bias itself) or a slip the grip
+        // wheels share (then stops using them), docs §3.2.
+        let velocity = Velocity::new(&VelocityParams {
+            on_disagree: DisagreeAction::Flag,
+            ..cfg.velocity
+        })?;
         // Unused entries hold a default pipeline (never stepped).
         let unused = Pipeline::new(PipelineConfig::default())?;
         let mut pipes = [unused; MAX_WHEELS];
@@ -384,6 +414,7 @@ impl Vehicle {
                 ..WheelWatch::default()
             }; MAX_WHEELS],
             accel_fault_left: 0.0,
+            disagree_left: 0.0,
             compensation: [Real::NAN; 3],
             last_accel: Real::NAN,
             vibration: Real::NAN,
@@ -507,14 +538,19 @@ impl Vehicle {
         self.watch[i].suspect || self.watch[i].faulted
     }
 
+    /// A grip wheel: its detector says grip (previous step), it is not suspected
+    /// faulty and the vehicle has not judged it slipping with the others.
+    fn in_grip(&self, i: usize) -> bool {
+        self.pipes[i].grips() && !self.excluded(i) && !self.watch[i].slipping
+    }
+
     /// ψ̇ from the grip wheels: (mean r·ω right − mean r·ω left)/b_eff (0 without
     /// both sides).
     fn odometry_yaw_rate(&self) -> Real {
         let (mut sum, mut count) = ([0.0; 2], [0.0; 2]);
         for i in 0..self.n {
             let s = self.watch[i].last_speed;
-            let usable = !self.excluded(i) && self.pipes[i].grips();
-            if !usable || !s.is_finite() || self.side[i] == 0.0 {
+            if !self.in_grip(i) || !s.is_finite() || self.side[i] == 0.0 {
                 continue;
             }
             let k = usize::from(self.side[i] > 0.0);
@@ -571,11 +607,23 @@ impl Vehicle {
             att.forward_accel().unwrap_or(Real::NAN) - lever[0]
         };
         let motion_noise = self.measure_vibration(a_x, att.stationary, h);
+        // ψ̇ now (the gyro's; the wheels' without one, from their last speeds).
+        let yaw_now = if att.flags & flags::MISSING_GYRO == 0 {
+            att.yaw_rate
+        } else {
+            self.odometry_yaw_rate()
+        };
+        // An accelerometer bias the attitude took as tilt stays in the world frame
+        // while the sensor turns: the forward leak changes by up to |β|·|Δψ| (docs
+        // §3.2). As a random walk over the turn: intensity σ_h²·|ψ̇| (a variance of
+        // σ_h² per radian turned; σ_h = the bias prior, `initial_bias_std`).
+        let sigma_h = self.cfg.velocity.initial_bias_std;
         let predicted = self.velocity.step(
             VelocityInput {
                 accel: a_x,
                 stationary: att.stationary,
                 motion_noise,
+                bias_noise: sigma_h * sigma_h * fabs(yaw_now),
             },
             dt,
         );
@@ -604,12 +652,6 @@ impl Vehicle {
             self.integral = 0.0;
             self.accel_time = 0.0;
         }
-        // ψ̇ now (the gyro's; the wheels' without one, from their last speeds).
-        let yaw_now = if att.flags & flags::MISSING_GYRO == 0 {
-            att.yaw_rate
-        } else {
-            self.odometry_yaw_rate()
-        };
         let now = Past {
             t: self.time,
             integral: self.integral,
@@ -632,7 +674,8 @@ impl Vehicle {
             let u = self.command(i, &input.wheels[i]);
             self.watch_wheel(i, speeds[i].omega_measured, contact, u, h);
         }
-        let (updates, grip_used) = self.update_from_wheels(&speeds, then, now, h);
+        let wheels = self.update_from_wheels(&speeds, then, now, h);
+        let (updates, grip_used) = (wheels.updates, wheels.grip_used);
         // 5. External velocity, zero-velocity update.
         if input.velocity.is_finite() && input.velocity_std > 0.0 {
             self.velocity
@@ -641,19 +684,47 @@ impl Vehicle {
         if att.stationary {
             self.velocity.update_zero_velocity();
         }
-        let vo = self.velocity.output();
-        if vo.flags & flags::SENSOR_DISAGREE != 0 && grip_used {
-            self.accel_fault_left = self.cfg.vehicle.fault_hold;
-        } else if self.accel_fault_left > 0.0 {
-            self.accel_fault_left -= h;
+        // What a disagreement means (docs §3.2): the velocity filter's alarm on an
+        // update of grip wheels that its gate *used* is a slow divergence (an
+        // accelerometer's bias grows v̂ − v at its size per second); a second one
+        // within `fault_hold` while they are still used: an accelerometer fault, the
+        // bias reopened. An alarm on one it *rejected* is a jump beyond 5σ (a wheel
+        // spinning up): a slip the grip wheels share, they stop being grip wheels.
+        let hold = self.cfg.vehicle.fault_hold;
+        let alarm = self.velocity.output().flags & flags::SENSOR_DISAGREE != 0;
+        self.disagree_left = (self.disagree_left - h).max(0.0);
+        self.accel_fault_left = (self.accel_fault_left - h).max(0.0);
+        if alarm && grip_used {
+            if self.disagree_left > 0.0 || self.accel_fault_left > 0.0 {
+                self.accel_fault_left = hold;
+                if self.cfg.velocity.on_disagree == DisagreeAction::ReopenBias {
+                    self.velocity.reopen_bias();
+                }
+            }
+            self.disagree_left = hold;
+        } else if alarm && wheels.offered != 0 {
+            let marked = if wheels.beyond != 0 {
+                wheels.beyond
+            } else {
+                wheels.offered
+            };
+            for i in 0..n {
+                if marked & (1 << i) != 0 {
+                    self.watch[i].slipping = true;
+                }
+            }
+            self.disagree_left = 0.0;
         }
+        let vo = self.velocity.output();
         // 6. Each wheel at its contact point, at the wheels' time.
         let v_then = vo.velocity - shift(&self.velocity, &then);
         // (The attitude's CALIBRATING, a mount being measured, stays the vehicle's:
         // the wheels keep v̂, so the detectors are not blinded by it.)
         let ground_flags = (att.flags | vo.flags) & (flags::MISSING_ACCEL | flags::SENSOR_DISAGREE);
         let mut out = self.last;
-        let mut rim_accel = (0.0, 0.0);
+        // The grip wheel whose rim accelerates least (a wheel spinning up before its
+        // detector says so is the faster one; NaN: none grips).
+        let mut rim_accel = Real::NAN;
         for i in 0..n {
             let r = self.cfg.wheels[i].wheel.radius;
             let y = self.side[i] * self.b / 2.0;
@@ -669,20 +740,16 @@ impl Vehicle {
             out.wheels[i] = self.finish_wheel(i, o);
             out.expected_slip[i] = expected;
             let slope = self.watch[i].rim_slope;
-            if self.pipes[i].grips() && !self.excluded(i) && slope.is_finite() {
-                rim_accel.0 += slope;
-                rim_accel.1 += 1.0;
+            let least = rim_accel.is_nan() || fabs(slope) < fabs(rim_accel);
+            if self.in_grip(i) && slope.is_finite() && least {
+                rim_accel = slope;
             }
         }
-        // The attitude's next compensation: the grip wheels' acceleration (between
-        // their last two speeds: independent of the IMU), the centripetal ψ̇·v̂.
-        // The IMU's own motion about the reference point is part of what it feels.
+        // The attitude's next compensation: a grip wheel's acceleration (between its
+        // last two speeds: independent of the IMU), the centripetal ψ̇·v̂. The IMU's
+        // own motion about the reference point is part of what it feels.
         self.compensation = [
-            if rim_accel.1 > 0.0 {
-                rim_accel.0 / rim_accel.1 + lever[0]
-            } else {
-                Real::NAN
-            },
+            rim_accel + lever[0],
             yaw_now * vo.velocity + lever[1],
             lever[2],
         ];
@@ -788,16 +855,18 @@ impl Vehicle {
     /// right sides' means is the measurement: the effective track cancels in it (its
     /// error, and the asymmetry of a skid-steer turn's skid, would bias each side's own
     /// speed). Without both sides, each new speed alone (with b_eff's uncertainty); with
-    /// no wheel in grip, the slowest with its slip in R. Returns the wheels used (bit
-    /// mask) and whether a wheel in grip was used.
+    /// no wheel in grip, the slowest as an upper bound of |v| (a driven wheel that spins
+    /// is faster than the ground, never slower: it updates only when |v̂| exceeds it).
+    #[allow(clippy::needless_range_loop)]
     fn update_from_wheels(
         &mut self,
         speeds: &[WheelSpeed; MAX_WHEELS],
         then: Past,
         now: Past,
         h: Real,
-    ) -> (u32, bool) {
+    ) -> WheelUpdates {
         let n = self.n;
+        let gate2 = self.cfg.velocity.gate * self.cfg.velocity.gate;
         let used =
             |d: GateDecision| matches!(d, GateDecision::Accepted | GateDecision::DownWeighted);
         // Anchors of this step's new speeds.
@@ -812,6 +881,25 @@ impl Vehicle {
                 w.anchor_turn_var = turn;
             }
         }
+        // Each usable anchor's own test against v̂ (NIS ≤ γ²): a wheel judged slipping
+        // is a grip wheel again once its speed agrees, or once its detector leaves grip
+        // (the detector judges it from then on).
+        let mut beyond = 0u32;
+        for i in 0..n {
+            let w = &self.watch[i];
+            let (z, var, d, a) = self.delayed(i, now);
+            let (pred, p) = self.velocity.predict_delayed(d, a);
+            let age = self.imu_scale * self.vibration * h * w.since;
+            let nu = z - pred;
+            let agrees = nu * nu <= gate2 * (p + var + age + w.anchor_turn_var);
+            if !agrees && w.anchor.is_finite() {
+                beyond |= 1 << i;
+            }
+            let clear = !self.pipes[i].grips() || (speeds[i].omega_measured.is_finite() && agrees);
+            if self.watch[i].slipping && clear {
+                self.watch[i].slipping = false;
+            }
+        }
         let mut new_grip = false;
         let mut any_grip = false;
         // Per side (right, left): Σ anchor, Σ ∫a_x since, Σ its time, Σ var, count, any new.
@@ -824,7 +912,7 @@ impl Vehicle {
             }
             let w = &self.watch[i];
             let fresh = speeds[i].omega_measured.is_finite();
-            let grips = self.pipes[i].grips();
+            let grips = self.in_grip(i);
             any_grip |= grips;
             if !grips {
                 if fresh {
@@ -852,8 +940,7 @@ impl Vehicle {
                 sides[k].5 |= fresh;
             }
         }
-        let mut updates = 0u32;
-        let mut grip_used = false;
+        let mut out = WheelUpdates::default();
         if new_grip && sides[0].4 > 0.0 && sides[1].4 > 0.0 {
             // Each side's mean, then the mean of the two (the model is linear in each
             // wheel's z, ∫a_x and delay: the means are its terms).
@@ -874,24 +961,25 @@ impl Vehicle {
                 0.5 * (r.2 + l.2),
                 0.5 * (r.1 + l.1),
             );
+            let sided = usable
+                .iter()
+                .enumerate()
+                .filter(|&(i, u)| *u && self.side[i] != 0.0)
+                .fold(0u32, |m, (i, _)| m | 1 << i);
+            out.offered |= sided;
             if used(inn.decision) {
                 self.adapt(&inn);
-            }
-            if used(inn.decision) {
-                grip_used = true;
-                for (i, u) in usable.iter().enumerate() {
-                    if *u && self.side[i] != 0.0 {
-                        updates |= 1 << i;
-                    }
-                }
+                out.grip_used = true;
+                out.updates |= sided;
             }
             // Centre wheels on their own.
             for i in (0..n).filter(|&i| usable[i] && self.side[i] == 0.0) {
                 if speeds[i].omega_measured.is_finite() {
                     let (z, var, d, a) = self.delayed(i, now);
                     let inn = self.velocity.update_speed_delayed(z, var, d, a);
+                    out.offered |= 1 << i;
                     if used(inn.decision) {
-                        updates |= 1 << i;
+                        out.updates |= 1 << i;
                     }
                 }
             }
@@ -900,26 +988,29 @@ impl Vehicle {
                 let (z, var, d, a) = self.delayed(i, now);
                 let var = var + self.watch[i].anchor_turn_var;
                 let inn = self.velocity.update_speed_delayed(z, var, d, a);
+                out.offered |= 1 << i;
                 if used(inn.decision) {
                     self.adapt(&inn);
-                    updates |= 1 << i;
-                    grip_used = true;
+                    out.updates |= 1 << i;
+                    out.grip_used = true;
                 }
             }
         } else if !any_grip {
             if let Some((i, _)) = slowest {
-                // No wheel grips: the slowest (least likely to spin), its slip in R.
+                // No wheel grips: the slowest bounds |v| from above (docs §3.1, 5).
                 let (z, var, d, a) = self.delayed(i, now);
-                let r = self.cfg.wheels[i].wheel.radius;
-                let slip = r * (self.last.wheels[i].alpha - self.last.expected_slip[i]);
-                let var = var + self.watch[i].anchor_turn_var + slip * slip;
-                let inn = self.velocity.update_speed_delayed(z, var, d, a);
-                if used(inn.decision) {
-                    updates |= 1 << i;
+                let (pred, _) = self.velocity.predict_delayed(d, a);
+                if fabs(pred) > fabs(z) {
+                    let var = var + self.watch[i].anchor_turn_var;
+                    let inn = self.velocity.update_speed_delayed(z, var, d, a);
+                    if used(inn.decision) {
+                        out.updates |= 1 << i;
+                    }
                 }
             }
         }
-        (updates, grip_used)
+        out.beyond = beyond & out.offered;
+        out
     }
 
     /// Wheel `i`'s anchor as a delayed measurement now: (z, its variance without the
