@@ -855,8 +855,8 @@ impl Vehicle {
     /// right sides' means is the measurement: the effective track cancels in it (its
     /// error, and the asymmetry of a skid-steer turn's skid, would bias each side's own
     /// speed). Without both sides, each new speed alone (with b_eff's uncertainty); with
-    /// no wheel in grip, the slowest as an upper bound of |v| (a driven wheel that spins
-    /// is faster than the ground, never slower: it updates only when |v̂| exceeds it).
+    /// no wheel in grip, the slowest with its own noise: below |v̂| as a bound (a driven
+    /// wheel that spins is faster than the ground), above it only within k·√S.
     #[allow(clippy::needless_range_loop)]
     fn update_from_wheels(
         &mut self,
@@ -997,11 +997,18 @@ impl Vehicle {
             }
         } else if !any_grip {
             if let Some((i, _)) = slowest {
-                // No wheel grips: the slowest bounds |v| from above (docs §3.1, 5).
+                // No wheel grips: the slowest, with its own noise (docs §3.1, 5). A
+                // driven wheel that spins is faster than the ground: below |v̂| it
+                // bounds v̂ (used); above, only while it is within the Huber threshold
+                // k of v̂ (NIS ≤ k²: no spin established against v̂'s own uncertainty,
+                // as a v̂ carried by a vibrating IMU for seconds has), never pulling v̂
+                // toward a wheel that spins.
                 let (z, var, d, a) = self.delayed(i, now);
-                let (pred, _) = self.velocity.predict_delayed(d, a);
-                if fabs(pred) > fabs(z) {
-                    let var = var + self.watch[i].anchor_turn_var;
+                let var = var + self.watch[i].anchor_turn_var;
+                let (pred, p) = self.velocity.predict_delayed(d, a);
+                let k = self.cfg.velocity.huber_threshold;
+                let nu = z - pred;
+                if fabs(pred) > fabs(z) || nu * nu <= k * k * (p + var) {
                     let inn = self.velocity.update_speed_delayed(z, var, d, a);
                     if used(inn.decision) {
                         out.updates |= 1 << i;

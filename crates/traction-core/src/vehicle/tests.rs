@@ -629,3 +629,75 @@ fn a_long_log_stays_put_across_the_clock_rebase() {
         assert!(j <= 1.5 * usual, "{j} around {at} s, {usual} elsewhere");
     }
 }
+
+/// Both wheels break free together (sand, a stripe): from 4 s each turns 6 rad/s
+/// faster than its contact point (within 50 ms) while the vehicle keeps its 0.5 m/s.
+/// The velocity filter's CUSUM alarms on the wheels' rejected speeds: that is a slip
+/// the grip wheels share, not an accelerometer fault (docs §3.2) — no `ACCEL_FAULT`,
+/// the bias not reopened, v̂ from the IMU (not pulled to the wheels' 0.8 m/s, nor by
+/// the slowest wheel, which bounds it only from above), both α̂ ≈ 6 rad/s.
+#[test]
+fn a_slip_both_wheels_share_is_not_an_accelerometer_fault() {
+    let m = Motion {
+        b: 0.2,
+        b_eff: 0.2,
+        r: 0.05,
+        v: ramp,
+        yaw_rate: flat,
+        pitch: flat,
+    };
+    let spin = |t: Real| 6.0 * ((t - 4.0) / 0.05).clamp(0.0, 1.0);
+    let mut veh = Vehicle::new(&config(0.2, 0.2, 0.05)).unwrap();
+    let mut extra = 0.0;
+    let r = run(&mut veh, &m, 7.0, |t, inp| {
+        extra += 0.5 * (spin(t - H) + spin(t)) * H;
+        for w in inp.wheels.iter_mut().take(2) {
+            if let Position::Angle(a) = w.position {
+                w.position = Position::Angle(a + extra);
+            }
+        }
+    });
+    assert!(r.out.iter().all(|o| o.flags & flags::ACCEL_FAULT == 0));
+    // (3 s on the IMU alone: the bias the first slipping sample taught, 1e-3 m/s², and
+    // the attitude's 0.3 mrad from the ramp's compensation: 0.011 m/s at 7 s.)
+    assert!(max_after(&r, 1.5, |o, s| o.velocity - s.v) < 0.02);
+    for (t, o) in r.t.iter().zip(&r.out) {
+        if *t > 4.1 {
+            assert_eq!(o.wheel_updates, 0, "t = {t}");
+            for i in 0..2 {
+                assert!((o.wheels[i].alpha - 6.0).abs() < 0.3, "t = {t}: {i}");
+            }
+        }
+    }
+    // The bias kept what the standstill and the grip taught it (not reopened).
+    assert!(r.out.last().unwrap().accel_bias.abs() < 0.005);
+}
+
+/// An accelerometer bias the attitude takes as tilt at the first standstill (0.15
+/// m/s² on x and y) stays in the world frame while the body turns: the forward leak
+/// changes by up to 0.3 m/s² over the turn's 1.9 rad. The bias noise σ_h²·|ψ̇| lets
+/// the velocity filter follow it: no `ACCEL_FAULT`, v̂ and α̂ stay the vehicle's.
+#[test]
+fn a_turn_with_an_accelerometer_bias_raises_no_accel_fault() {
+    let m = Motion {
+        b: 0.2,
+        b_eff: 0.2,
+        r: 0.05,
+        v: ramp,
+        yaw_rate: turn,
+        pitch: flat,
+    };
+    let mut veh = Vehicle::new(&config(0.2, 0.2, 0.05)).unwrap();
+    let r = run(&mut veh, &m, 9.0, |_, inp| {
+        inp.accel[0] += 0.15;
+        inp.accel[1] += 0.15;
+    });
+    for (t, o) in r.t.iter().zip(&r.out) {
+        assert_eq!(o.flags & flags::ACCEL_FAULT, 0, "t = {t}");
+    }
+    assert!(max_after(&r, 1.5, |o, s| o.velocity - s.v) < 0.02);
+    for i in 0..2 {
+        let e = max_after(&r, 1.5, |o, s| o.wheels[i].alpha - s.alpha[i]);
+        assert!(e < 0.3, "wheel {i}: |α̂ − α| ≤ {e}");
+    }
+}
