@@ -77,9 +77,9 @@ def test_kinematic_baseline_in_band(evaluated):
 #: side where the truth is valid and the robot moves: corr L, corr R, RMSE L, RMSE R
 #: [rad/s]; v-hat RMSE [m/s] where valid.
 VEHICLE = {
-    "warthog_asphalt_2024_9_25_12h8s57": (0.86, 0.72, 0.256, 0.256, 0.048),
-    "warthog_grass_2024_7_29_14h46s15": (0.71, 0.66, 0.224, 0.245, 0.052),
-    "warthog_grass_2024_8_8_16h11s19": (0.58, 0.66, 0.295, 0.275, 0.063),
+    "warthog_asphalt_2024_9_25_12h8s57": (0.86, 0.73, 0.265, 0.263, 0.052),
+    "warthog_grass_2024_7_29_14h46s15": (0.70, 0.66, 0.227, 0.247, 0.053),
+    "warthog_grass_2024_8_8_16h11s19": (0.62, 0.69, 0.282, 0.262, 0.059),
 }
 
 

@@ -201,6 +201,9 @@ def test_turn_in_grip_raises_no_event_and_alpha_is_small(name):
         err = r["est.vehicle.yaw_rate"] - r["truth.yaw_rate"]
         assert np.sqrt(np.mean(err**2)) < 0.01
         assert np.all(r["est.vehicle.faults"] == 0)
+        # no false ACCEL_FAULT: the bias the attitude took as tilt turns with the body
+        # (the bias noise σ_h²|ψ̇| while turning; before it: 2-3 of 6 seeds)
+        assert not np.any(r["est.vehicle.flags"].astype(np.int64) & vehicle.ACCEL_FAULT), seed
 
 
 def test_skid_steer_spin_expected_skid_is_not_an_event():
@@ -220,6 +223,7 @@ def test_skid_steer_spin_expected_skid_is_not_an_event():
             ex = r[f"est.vehicle.{m}.expected_slip"][spin]
             assert np.mean(ex) == pytest.approx(np.mean(at[spin]), abs=0.15)
         assert np.max(np.abs(r["est.vehicle.velocity"])) < 0.05
+        assert not np.any(r["est.vehicle.flags"].astype(np.int64) & vehicle.ACCEL_FAULT), seed
 
 
 def test_sand_imu_is_sand_with_the_vehicle_estimator():
@@ -249,11 +253,23 @@ def test_sand_single_axis_alpha_after_digging_is_the_thesis_failure():
     assert 6.5 < _sand_rmse_after_digging("sand", range(3)) < 8.0
 
 
+def test_sand_three_axis_shared_slip_is_not_an_accelerometer_fault():
+    """Both wheels break free together (≈ 1.9 s): the velocity filter's alarm on the
+    grip wheels' rejected speeds is a shared slip, not an ACCEL_FAULT (none in seeds
+    0-2; before: 17 % of the run), and v̂ stays the IMU's instead of being pulled to
+    the spinning wheels: α̂ RMSE after digging ≤ 1 rad/s (measured 0.37-0.48; 4.95
+    before, the single-axis path 7.2)."""
+    for seed in range(3):
+        r = traction.simulate("vehicle/sand_imu", seed)
+        assert not np.any(r["est.vehicle.flags"].astype(np.int64) & vehicle.ACCEL_FAULT), seed
+    assert _sand_rmse_after_digging("vehicle/sand_imu", range(3)) <= 1.0
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="core (issue 13): a slip both wheels share is read as an accelerometer fault "
-    "(CUSUM alarm in 2 samples, bias reopened, the no-grip fallback pulls v̂ to the "
-    "wheels); measured 4.95 rad/s, docs/vehicle.md 'What does not hold'",
+    reason="the IMU alone carries v̂ while both wheels spin (3 s here): its tilt error "
+    "and vibration integrate to 0.01-0.03 m/s (0.2-0.6 rad/s of α at r = 0.05 m); "
+    "measured 0.41 rad/s (seeds 0-2), docs/vehicle.md 'What does not hold'",
 )
 def test_sand_three_axis_alpha_after_digging_meets_the_target():
     assert _sand_rmse_after_digging("vehicle/sand_imu", range(3)) <= 0.3

@@ -52,8 +52,9 @@ pub const STUCK: u32 = 1 << 16;
 /// loss; the wheel's command is limited to `vehicle.fault_command` ([`crate::vehicle`]).
 pub const ENCODER_FAULT: u32 = 1 << 17;
 /// The accelerometer disagrees persistently with the wheels the detectors call in
-/// grip ([`SENSOR_DISAGREE`] while grip wheels were used): an accelerometer fault
-/// (or a slip all those wheels share), held `vehicle.fault_hold` after each alarm.
+/// grip (two [`SENSOR_DISAGREE`] alarms within `vehicle.fault_hold` on grip updates
+/// the velocity filter's gate used; an alarm on rejected ones is a slip those wheels
+/// share): an accelerometer fault, held `vehicle.fault_hold` after each alarm.
 pub const ACCEL_FAULT: u32 = 1 << 18;
 
 /// Human-readable names of the flags, in bit order (for logs and reports).

@@ -184,7 +184,9 @@ pub struct VelocityParams {
     /// N(0, 1) innovations: mean run to a false alarm ≈ 5·10⁴ samples, to the alarm
     /// after a 3σ shift 3.1 samples, after 2σ 5.8; docs §2.5).
     pub cusum_threshold: Real,
-    /// What a persistent disagreement does. Default `ReopenBias`.
+    /// What a persistent disagreement does. Default `ReopenBias`. (A
+    /// [`crate::vehicle::Vehicle`] runs its filter flag-only and reopens the bias
+    /// itself, only when it concludes an accelerometer fault; `Flag` here: never.)
     pub on_disagree: DisagreeAction,
 }
 

@@ -10,7 +10,8 @@
 //! With `imu = ThreeAxis`:
 //! 1. every wheel's [`Pipeline::measure`] (encoder, speed filter);
 //! 2. the attitude filter on the gyro and accelerometer, told the vehicle stands when
-//!    every wheel's last speed is below its standstill speed; ψ̇ the body yaw rate (or,
+//!    every wheel's last speed is below its standstill speed, compensated with the
+//!    least-accelerating grip wheel's rim acceleration; ψ̇ the body yaw rate (or,
 //!    without a gyro, the wheels' (r·ω_right − r·ω_left)/b_eff);
 //! 3. the velocity filter predicts with a_x (gravity removed);
 //! 4. a wheel whose speed was measured this step, that its detector called in grip at
@@ -19,7 +20,8 @@
 //!    the effective track: the speed of a wheel turning in grip) and
 //!    R = r²·σ²_ω + σ²_floor + (κ·r·ω)² + (ψ̇·σ_beff/2)²; with a wheel latency L the
 //!    measurement is moved to now with the IMU's integrated acceleration over L. If
-//!    no wheel grips, the slowest is used with its slip in R;
+//!    no wheel grips, the slowest with its own noise: below |v̂| as a bound, above it
+//!    only within k·√S (docs §3.1, 5);
 //! 5. an external velocity, when given; a zero-velocity update at standstill;
 //! 6. each wheel's [`Pipeline::complete`] with the contact point's ground velocity
 //!    v̂ − y_i·ψ̇ (at the wheels' time, t − L) and the expected slip
@@ -37,9 +39,16 @@
 //!   is then held within ±`fault_command`. It clears after turning again for
 //!   `fault_time`. A driven wheel that does not turn while the ground under it moves
 //!   is never a traction loss (which spins a driven wheel faster, not slower).
-//! * **Accelerometer** ([`flags::ACCEL_FAULT`]): the velocity filter's CUSUM alarm
-//!   ([`flags::SENSOR_DISAGREE`]) in a step where wheels in grip were used, held
-//!   `fault_hold`. A slip that every one of those wheels shares looks the same.
+//! * **Accelerometer** ([`flags::ACCEL_FAULT`]) or a **shared slip** (docs §3.2): the
+//!   velocity filter only flags its CUSUM alarm ([`flags::SENSOR_DISAGREE`]). An alarm
+//!   on a grip update its gate used, a second within `fault_hold`: an accelerometer
+//!   fault, held `fault_hold`, the bias reopened ([`Velocity::reopen_bias`]) with
+//!   `on_disagree = ReopenBias`. An alarm on one it rejected: the grip wheels beyond
+//!   the gate are judged slipping (not grip wheels until they agree with v̂ again or
+//!   their detector leaves grip), the bias kept.
+//! * **Turns**: the velocity filter's bias gets the extra random walk σ_h²·|ψ̇|
+//!   (σ_h = `velocity.initial_bias_std`): the accelerometer bias the attitude took as
+//!   tilt turns with the body.
 //!
 //! # Bad input
 //! A `dt` not in (0, the smallest of the wheels' `max_dt`] repeats the last output

@@ -673,10 +673,11 @@ fn a_slip_both_wheels_share_is_not_an_accelerometer_fault() {
     assert!(r.out.last().unwrap().accel_bias.abs() < 0.005);
 }
 
-/// An accelerometer bias the attitude takes as tilt at the first standstill (0.15
-/// m/s² on x and y) stays in the world frame while the body turns: the forward leak
-/// changes by up to 0.3 m/s² over the turn's 1.9 rad. The bias noise σ_h²·|ψ̇| lets
-/// the velocity filter follow it: no `ACCEL_FAULT`, v̂ and α̂ stay the vehicle's.
+/// An accelerometer bias the attitude takes as tilt at the first standstill (0.25
+/// m/s² on x and y, within a MEMS part's ±60 mg) stays in the world frame while the
+/// body turns: the forward leak changes by 0.27 m/s² over the turn's 2.4 rad.
+/// The bias noise σ_h²·|ψ̇| lets the velocity filter follow it: no `ACCEL_FAULT`
+/// (without it: raised at 5.7 s), v̂ and α̂ stay the vehicle's.
 #[test]
 fn a_turn_with_an_accelerometer_bias_raises_no_accel_fault() {
     let m = Motion {
@@ -689,8 +690,8 @@ fn a_turn_with_an_accelerometer_bias_raises_no_accel_fault() {
     };
     let mut veh = Vehicle::new(&config(0.2, 0.2, 0.05)).unwrap();
     let r = run(&mut veh, &m, 9.0, |_, inp| {
-        inp.accel[0] += 0.15;
-        inp.accel[1] += 0.15;
+        inp.accel[0] += 0.25;
+        inp.accel[1] += 0.25;
     });
     for (t, o) in r.t.iter().zip(&r.out) {
         assert_eq!(o.flags & flags::ACCEL_FAULT, 0, "t = {t}");
