@@ -961,8 +961,10 @@ pub(crate) mod tests {
             ..Default::default()
         };
         let mut a = Attitude::new(&p).unwrap();
-        // Level over the initial window (INITIAL_WINDOW).
-        for _ in 0..50 {
+        // Level over the initial window (INITIAL_WINDOW), and one step more: fifty
+        // f32 sums of 0.01 s fall short of 0.5 s (the pitched sample would then be
+        // averaged into the start instead of corrected).
+        for _ in 0..51 {
             a.step(
                 AttitudeInput::imu([0.0; 3], f_at_rest(0.0, 0.0), false),
                 dt(0.01),

@@ -1075,8 +1075,9 @@ mod tests {
         let (pred, var) = a.predict_delayed(0.1, 0.02);
         let mut tmp = a;
         let inn = tmp.update_speed_delayed(pred + 0.01, 1e-4, 0.1, 0.02);
-        assert!((inn.innovation - 0.01).abs() < 1e-12);
-        assert!((inn.variance - var - 1e-4).abs() < 1e-12);
+        let eps = 100.0 * Real::EPSILON;
+        assert!((inn.innovation - 0.01).abs() < eps);
+        assert!((inn.variance - var - 1e-4).abs() < eps * inn.variance);
         let q = 0.02;
         let wide = VelocityParams {
             bias_random_walk: sqrt(flag.bias_random_walk * flag.bias_random_walk + q),
@@ -1092,8 +1093,13 @@ mod tests {
             c.step(input, dt(0.02));
             d.step(VelocityInput::moving(a_x), dt(0.02));
             let (oc, od) = (c.update_speed(0.05, 4e-4), d.update_speed(0.05, 4e-4));
-            assert!((oc.nis - od.nis).abs() <= 1e-9 * od.nis.max(1.0), "{k}");
-            assert!((c.output().bias_std - d.output().bias_std).abs() < 1e-9);
+            // (σ_b² + q against the square of its root: rounding only)
+            assert!(
+                (oc.nis - od.nis).abs() <= 1e3 * eps * od.nis.max(1.0),
+                "{k}"
+            );
+            let (bc, bd) = (c.output().bias_std, d.output().bias_std);
+            assert!((bc - bd).abs() <= 1e3 * eps * bd, "{k}");
         }
         // NaN, negative and infinite are none.
         for bad in [Real::NAN, -1.0, Real::INFINITY] {
