@@ -245,12 +245,14 @@ def synthetic(tmp_path_factory):
     return d, run, robot_path, robot, a
 
 
-def _scores(a):
+def _scores(a, without_slips=False):
     """v̂ RMSE [m/s] and per side the RMSE of α̂ read at t + L against the closed form,
-    while moving."""
+    while moving (``without_slips``: outside the two slips and 2 s after each)."""
     t = a.timeline.t
     le = a.wheel_latency
     moving = (t > S.STILL + 2) & (t < t[-1] - 1)
+    if without_slips:
+        moving &= ~(((t > 24.0) & (t < 28.5)) | ((t > 39.0) & (t < 43.5)))
     v = a.vehicle.estimates["velocity"]
     out = {"v": float(np.sqrt(np.mean((v - S.speed(t))[moving] ** 2)))}
     for w in ("left", "right"):
@@ -260,14 +262,35 @@ def _scores(a):
 
 
 @pytest.mark.xfail(strict=True, reason=_TURN_SLIP)
+def test_vehicle_mode_through_the_slips_in_turns(synthetic):
+    """The bounds of the test below over the whole log, slips included (0.009 m/s and
+    0.09 / 0.10 rad/s before the turn's bias noise)."""
+    *_, a = synthetic
+    sc = _scores(a)
+    assert sc["v"] <= 0.03 and sc["left"] <= 0.15 and sc["right"] <= 0.15, sc
+
+
+@pytest.mark.xfail(strict=True, reason=_TURN_SLIP)
+def test_the_slip_both_sides_share_in_a_turn_is_an_event_on_both(synthetic):
+    """The 1 rad/s slip of both sides at 40-41.5 s, while the robot turns: one event on
+    each side (the left's is lost with the turn's bias noise)."""
+    *_, a = synthetic
+    for w in ("left", "right"):
+        ev = [
+            e for e in a.wheels[w].events if e.start - LATENCY <= 42.0 and e.end - LATENCY >= 39.5
+        ]
+        assert len(ev) == 1, (w, a.wheels[w].events)
+
+
 def test_vehicle_mode_against_the_closed_form(synthetic):
     """The truth's true α has a 2 rad/s bump on the right (25-26.5 s), a 1 rad/s bump on
     both sides (40-41.5 s) and turns of up to 0.65 rad/s that a 1.6 m effective track on
-    a 1 m track turns into α of up to 0.32 rad/s (not traction losses). Measured: v̂ RMSE
-    0.009 m/s, α̂ RMSE 0.09 / 0.10 rad/s (most of it the 4 Hz hold: ω̂ between reports)."""
+    a 1 m track turns into α of up to 0.32 rad/s (not traction losses). Measured outside
+    the slips: v̂ RMSE 0.0077 m/s, α̂ RMSE 0.086 / 0.085 rad/s (most of it the 4 Hz hold:
+    ω̂ between reports); the right's own slip one event, no event in the turns in grip."""
     *_, a = synthetic
     assert a.mode == "vehicle" and a.wheel_latency == LATENCY
-    sc = _scores(a)
+    sc = _scores(a, without_slips=True)
     assert sc["v"] <= 0.03, sc
     assert sc["left"] <= 0.15 and sc["right"] <= 0.15, sc
     ev = {w: [(e.start - LATENCY, e.end - LATENCY) for e in a.wheels[w].events] for w in a.wheels}
@@ -276,7 +299,8 @@ def test_vehicle_mode_against_the_closed_form(synthetic):
         return [e for e in ev[w] if e[0] <= t1 + 0.5 and e[1] >= t0 - 0.5]
 
     assert len(hits("right", 25.0, 26.5)) == 1 and not hits("left", 25.0, 26.5)
-    assert len(hits("left", 40.0, 41.5)) == 1 and len(hits("right", 40.0, 41.5)) == 1
+    # the shared slip at 40-41.5 s: at most one event per side (both: the xfail above)
+    assert len(hits("right", 40.0, 41.5)) <= 1 and len(hits("left", 40.0, 41.5)) <= 1
     for w in ev:  # nothing else: the turns in grip raise no event
         assert len(ev[w]) == len(hits(w, 25.0, 26.5)) + len(hits(w, 40.0, 41.5)), ev
     assert a.vehicle.encoder_faults == {"left": [], "right": []}
@@ -309,22 +333,19 @@ def test_derived_thresholds_on_the_closed_form(synthetic):
 @pytest.mark.parametrize(
     "over",
     [
-        pytest.param(
-            {"vehicle": {"imu_position": [0.0, 0.0, 0.0]}},
-            marks=pytest.mark.xfail(strict=True, reason=_TURN_SLIP),
-        ),
-        pytest.param(
-            {"vehicle": {"wheel_latency": 0.0}},
-            marks=pytest.mark.xfail(strict=True, reason=_TURN_SLIP),
-        ),
+        {"vehicle": {"imu_position": [0.0, 0.0, 0.0]}},
+        {"vehicle": {"wheel_latency": 0.0}},
     ],
     ids=["no lever arm", "no latency"],
 )
 def test_each_vehicle_key_reaches_the_estimator(synthetic, over):
-    """Without the lever arm the body's rocking enters v̂ (measured 0.059 m/s RMSE), without
-    the latency the wheels' late speeds do (0.020 m/s); either doubles the α̂ error."""
+    """Without the lever arm the body's rocking enters v̂, without the latency the wheels'
+    late speeds do; either doubles the α̂ error. Scored outside the two slips, which the
+    turn's bias noise lets into v̂ whatever the keys (test below). Measured: v̂ 0.0077 m/s
+    with both, 0.063 without the lever arm, 0.018 without the latency."""
     _, run, _, _, a = synthetic
-    sc, sc0 = _scores(analyze(run, parse_robot(_doc(**over)))), _scores(a)
+    sc = _scores(analyze(run, parse_robot(_doc(**over))), without_slips=True)
+    sc0 = _scores(a, without_slips=True)
     assert sc["v"] > 1.8 * sc0["v"] and sc["left"] > 1.5 * sc0["left"], (sc, sc0)
 
 
