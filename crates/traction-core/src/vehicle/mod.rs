@@ -34,7 +34,7 @@
 //! * **Encoder** ([`flags::ENCODER_FAULT`]): a wheel whose speed stays at standstill
 //!   while it is driven (|u| ≥ `fault_voltage`, in the direction its contact point
 //!   moves) and its contact point moves faster than 4 counts per sample (from v̂ and
-//!   ψ̇; with `ForwardAxis`, from the fastest other wheel) is *suspected* at once — it
+//!   ψ̇; with `ForwardAxis`, from the fastest other wheel in grip) is *suspected* at once — it
 //!   feeds neither v̂ nor its detector — and *faulted* after `fault_time`: its command
 //!   is then held within ±`fault_command`. It clears after turning again for
 //!   `fault_time`. A driven wheel that does not turn while the ground under it moves
@@ -1098,11 +1098,13 @@ impl Vehicle {
             speeds[i] = self.pipes[i].measure(&inputs[i], dt);
         }
         self.note_speeds(&speeds, h);
-        // The ground under wheel i: the fastest other healthy wheel's rim (the rig
-        // drives straight: no yaw term without a gyro).
+        // The ground under wheel i: the fastest other healthy wheel's rim in grip (the
+        // rig drives straight: no yaw term without a gyro). A wheel out of grip is no
+        // evidence that the ground moves: a stalled wheel beside a spinning one is not
+        // a frozen encoder.
         for i in 0..n {
             let mut contact = Real::NAN;
-            for j in (0..n).filter(|&j| j != i && !self.excluded(j)) {
+            for j in (0..n).filter(|&j| j != i && self.in_grip(j)) {
                 let v = self.cfg.wheels[j].wheel.radius * self.watch[j].last_speed;
                 if v.is_finite() && (contact.is_nan() || fabs(v) > fabs(contact)) {
                     contact = v;

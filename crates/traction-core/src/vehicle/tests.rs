@@ -702,3 +702,43 @@ fn a_turn_with_an_accelerometer_bias_raises_no_accel_fault() {
         assert!(e < 0.3, "wheel {i}: |α̂ − α| ≤ {e}");
     }
 }
+
+/// The single-axis path (`ForwardAxis`, the rig's one accelerometer): the ground
+/// under a wheel is judged from the other wheels in grip only. A wheel stalled at 1 s
+/// (its encoder still, its command high) beside one that spins up to 20 rad/s while
+/// the robot stands (the accelerometer reads nothing) is no encoder fault: the
+/// spinning wheel is out of grip, no evidence that the ground moves. The same frozen
+/// encoder beside a wheel in grip on a driving robot is one, within 0.5 s.
+#[test]
+fn forward_axis_a_stalled_wheel_beside_a_spinning_one_is_no_encoder_fault() {
+    let (m, mut c) = driven();
+    c.vehicle.imu = ImuKind::ForwardAxis;
+    let faulted = |stand: bool| {
+        let mut veh = Vehicle::new(&c).unwrap();
+        let mut th = [0.0; 2];
+        let mut spin = 0.0;
+        let r = run(&mut veh, &m, 4.0, |t, inp| {
+            reference(&m, t, inp, &mut th);
+            if t >= 1.0 {
+                inp.wheels[0].position = Position::Angle(0.0);
+                inp.wheels[0].omega_ref = 10.0; // driven hard: the command saturates
+                inp.wheels[0].theta_ref = 10.0 * (t - 1.0);
+                if stand {
+                    let w = (20.0 * (t - 1.0)).min(20.0);
+                    spin += w * H;
+                    inp.wheels[1].position = Position::Angle(spin);
+                    inp.wheels[1].omega_ref = w; // driven: it spins because it is
+                    inp.wheels[1].theta_ref = spin;
+                    inp.accel = [0.0, 0.0, G];
+                }
+            }
+        });
+        r.t.iter()
+            .zip(&r.out)
+            .find(|(_, o)| o.wheels[0].flags & flags::ENCODER_FAULT != 0)
+            .map(|(t, _)| *t)
+    };
+    assert_eq!(faulted(true), None, "a stall beside a spinning wheel");
+    let t = faulted(false).expect("a frozen encoder beside a gripping wheel");
+    assert!((1.0..1.5).contains(&t), "flagged at {t}");
+}
