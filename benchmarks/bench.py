@@ -779,7 +779,9 @@ def render_pipeline(p: dict) -> list[str]:
             "comparison) were deleted (issue 12 §4): the embedded target, a Cortex-M4F in "
             "f32, was within its budget without them (docs/benchmarks_m4.md: its budget "
             "today), and x86 "
-            "has no such budget. What remains is the arithmetic of the laws, libm's exp and "
+            "has no such budget (one cache is back: the detector's low-pass gains per step "
+            "length, for the simulator's throughput, section 2). What remains is the "
+            "arithmetic of the laws, libm's exp and "
             "tanh, the state's loads and stores, and the register copies of the "
             "two-operand SSE2 encoding (the x86-64-v3 row).",
         ]

@@ -1179,7 +1179,10 @@ def deletions(results: list[dict]) -> list[str]:
         "the coefficients and the gain cache (a fixed-rate loop computes them once), "
         "libm's software `sqrtf`/`fmaxf` replaced by the FPU's VSQRT and a compare "
         "(a hand kernel the rule would have to justify). Open: the criterion is not met on "
-        "that step today.",
+        "that step today. One cache came back after this measurement, for x86's sake: "
+        "the detector's three low-pass gains, computed again only when `dt` changes "
+        "(they were 8 % of a lean batch run's instructions, 75.4 M → 69.4 M for 64 runs "
+        "of carpet; issue 12 requires the lean batch to stay ≥ 5× the NumPy one).",
     ]
     return lines
 

@@ -343,6 +343,10 @@ pub struct TractionDetector {
     still_time: Real,
     stuck: bool,
     thresholds: Thresholds,
+    /// The step length [s] the three low-pass gains below were computed for (0: none).
+    gains_dt: Real,
+    /// 1 − e^{−dt/τ} of the rate, noise and grip low-passes at `gains_dt`.
+    gains: [Real; 3],
 }
 
 impl TractionDetector {
@@ -369,6 +373,8 @@ impl TractionDetector {
             still_time: 0.0,
             stuck: false,
             thresholds: Thresholds::default(),
+            gains_dt: 0.0,
+            gains: [0.0; 3],
         };
         d.thresholds = d.thresholds_at(0.0);
         Ok(d)
@@ -473,13 +479,20 @@ impl TractionDetector {
             return self.output(false, MISSING_SLIP);
         }
         let c = self.cfg;
-        let lp = |tau: Real| 1.0 - exp(-dt / tau);
-        let k_rate = if c.rate_time_constant > 0.0 {
-            lp(c.rate_time_constant)
-        } else {
-            1.0
-        };
-        let (k_noise, k_grip) = (lp(c.noise_time_constant), lp(c.grip_time_constant));
+        // The gains depend on dt alone: computed again only when it changes (a
+        // fixed-rate loop computes them once; `make bench`: the three exps were 6 % of
+        // a lean batch run, whose ≥ 5× NumPy ratio issue 12 requires).
+        if dt != self.gains_dt {
+            let lp = |tau: Real| 1.0 - exp(-dt / tau);
+            let k_rate = if c.rate_time_constant > 0.0 {
+                lp(c.rate_time_constant)
+            } else {
+                1.0
+            };
+            self.gains = [k_rate, lp(c.noise_time_constant), lp(c.grip_time_constant)];
+            self.gains_dt = dt;
+        }
+        let [k_rate, k_noise, k_grip] = self.gains;
         self.time_in_state += dt;
         if self.state != TractionState::Grip {
             self.loss_time += dt;
