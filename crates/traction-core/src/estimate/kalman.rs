@@ -597,25 +597,44 @@ fn read(m: SpeedMeasurement, last_input: &mut Real) -> (Real, Real, bool, u32) {
 }
 
 /// No filter: the measured speed itself (held while missing).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+///
+/// It still reports the variance of the speed it passes on (the configured noise
+/// model at the interval since the previous measurement), so that what fuses ω̂
+/// (the vehicle's v̂) weighs a pass-through speed as it would the filter's input.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Passthrough {
     omega: Real,
+    noise: SpeedNoise,
+    since_update: Real,
 }
 
 impl Passthrough {
+    /// At rest, with the noise model of the measured speed.
+    pub fn new(noise: SpeedNoise) -> Self {
+        Self {
+            omega: 0.0,
+            noise,
+            since_update: 0.0,
+        }
+    }
+
     /// One step: ω̂ = the measured speed (the last one while missing), ω̇̂ = d̂ = 0.
     #[inline]
-    pub fn step(&mut self, m: SpeedMeasurement) -> SpeedEstimate {
+    pub fn step(&mut self, m: SpeedMeasurement, dt: Dt) -> SpeedEstimate {
         let (_, y, have_y, flags) = read(m, &mut 0.0);
+        self.since_update += dt.get();
+        let mut measurement_variance = Real::NAN;
         if have_y {
             self.omega = y;
+            measurement_variance = self.noise.variance(self.since_update);
+            self.since_update = 0.0;
         }
         SpeedEstimate {
             omega: self.omega,
             omega_dot: 0.0,
             disturbance: 0.0,
             innovation: 0.0,
-            measurement_variance: Real::NAN,
+            measurement_variance,
             flags: flags & MISSING_MEASUREMENT,
         }
     }
@@ -670,7 +689,7 @@ impl SpeedFilter {
         Ok(match p.variant {
             FilterVariant::Augmented => SpeedFilter::Augmented(AugmentedKalman::new(augmented)),
             FilterVariant::Modified => SpeedFilter::Modified(ModifiedKalman::new(modified)),
-            FilterVariant::None => SpeedFilter::None(Passthrough::default()),
+            FilterVariant::None => SpeedFilter::None(Passthrough::new(noise)),
         })
     }
 
@@ -680,7 +699,7 @@ impl SpeedFilter {
         match self {
             SpeedFilter::Modified(f) => f.step(m, dt),
             SpeedFilter::Augmented(f) => f.step(m, dt),
-            SpeedFilter::None(f) => f.step(m),
+            SpeedFilter::None(f) => f.step(m, dt),
         }
     }
 }
@@ -691,6 +710,35 @@ mod tests {
 
     fn dt(x: Real) -> Dt {
         Dt::new(x).unwrap()
+    }
+
+    #[test]
+    fn the_passthrough_reports_the_variance_of_what_it_passes() {
+        // var = 2 σ_θ²/T² + σ_ω², T the interval since the previous measurement.
+        let noise = SpeedNoise {
+            angle_std: 1e-3,
+            speed_std: 0.05,
+        };
+        let mut f = Passthrough::new(noise);
+        let m = |omega| SpeedMeasurement { omega, input: 0.0 };
+        let e = f.step(m(1.5), dt(0.01));
+        assert_eq!(e.omega, 1.5);
+        let expect = |t: Real| 2.0 * 1e-6 / (t * t) + 0.05 * 0.05;
+        assert!(
+            (e.measurement_variance - expect(0.01)).abs() < 16.0 * Real::EPSILON * expect(0.01)
+        );
+        // Missing for two steps: ω̂ held, no variance; then over the 0.03 s since.
+        for _ in 0..2 {
+            let e = f.step(m(Real::NAN), dt(0.01));
+            assert_eq!(e.omega, 1.5);
+            assert!(e.measurement_variance.is_nan());
+            assert_ne!(e.flags & MISSING_MEASUREMENT, 0);
+        }
+        let e = f.step(m(2.0), dt(0.01));
+        assert_eq!(e.omega, 2.0);
+        assert!(
+            (e.measurement_variance - expect(0.03)).abs() < 16.0 * Real::EPSILON * expect(0.03)
+        );
     }
 
     fn filters(model: WheelModel, noise: SpeedNoise) -> [SpeedFilter; 2] {
