@@ -1054,20 +1054,10 @@ impl Vehicle {
         let r = self.cfg.wheels[i].wheel.radius;
         let om = s.omega_measured;
         let z = r * om + self.side[i] * yaw_rate * self.b_eff / 2.0;
+        // Every speed filter (the pass-through too) reports the variance of a speed it
+        // was given; the guard keeps a NaN out of v̂ whatever happens.
         let mv = s.estimate.measurement_variance;
-        let own = if mv.is_finite() {
-            r * r * mv
-        } else {
-            // Without a noise model: the quantisation of Δθ/T (two angles, each
-            // uniform within a count).
-            let w = &self.cfg.wheels[i].wheel;
-            if w.counts_per_rev >= 1.0 {
-                let q = r * 2.0 * crate::math::PI / w.counts_per_rev / w.sample_period;
-                q * q / 6.0
-            } else {
-                0.0
-            }
-        };
+        let own = if mv.is_finite() { r * r * mv } else { 0.0 };
         let slip = v.slip_noise * r * om;
         let turn = yaw_rate * self.b_eff_std / 2.0;
         let var = own + v.wheel_speed_noise * v.wheel_speed_noise + slip * slip;
